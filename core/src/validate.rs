@@ -1,0 +1,1 @@
+//! Validation of a scenario against the paper's assumptions (placeholder, being written).
