@@ -1,1 +1,152 @@
-fn main() {}
+//! `formation`: the front door. `check` validates a scenario, `simulate` runs it in-process,
+//! `launch` runs it as N + 1 ROS 2 processes.
+
+mod launch;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use formation_core::summary::RunMeta;
+use formation_core::{sim, validate, Scenario};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "formation", version, about = "Distributed position and orientation formation control of rigid bodies (Verginis, Nikou, Dimarogonas)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a scenario file against the paper's assumptions; exit 2 if it is invalid.
+    Check {
+        /// Scenario file (YAML).
+        scenario: PathBuf,
+    },
+    /// Run a scenario in-process (no middleware) and write summary.json and trajectory.csv.
+    Simulate(SimulateArgs),
+    /// Run a scenario as one world process and one process per agent over ROS 2 / DDS.
+    Launch(launch::LaunchArgs),
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    /// Scenario file (YAML).
+    scenario: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long, default_value = "out/simulate")]
+    out: PathBuf,
+    /// Run even if validation finds errors (e.g. an infeasible formation).
+    #[arg(long)]
+    allow_infeasible: bool,
+    /// No progress output.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Ablation study: switch the inter-agent collision barriers off.
+    #[arg(long, hide = true)]
+    no_agent_barrier: bool,
+}
+
+/// Exit status: 0 all specs held, 1 a spec was violated or the formation did not converge,
+/// 2 bad input (unreadable or invalid scenario, bad arguments).
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Check { scenario } => check(&scenario),
+        Command::Simulate(a) => simulate(a),
+        Command::Launch(a) => launch::run(a),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code as u8),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Reads and validates a scenario; prints the report. `Ok(None)` when it has errors.
+pub fn load_scenario(path: &Path, allow_invalid: bool) -> Result<Option<Scenario>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+    let origin = path.display().to_string();
+    let (scenario, report) = validate::load(&text, &origin)?;
+    if !report.findings.is_empty() {
+        eprintln!("{origin}:\n{report}");
+    }
+    if !report.is_ok() {
+        if allow_invalid {
+            eprintln!("warning: {origin} is invalid; running it anyway (--allow-infeasible)");
+        } else {
+            eprintln!("{origin}: invalid scenario (run with --allow-infeasible to run it anyway)");
+            return Ok(None);
+        }
+    }
+    Ok(Some(scenario))
+}
+
+fn check(path: &Path) -> Result<i32> {
+    let Some(s) = load_scenario(path, false)? else {
+        return Ok(2);
+    };
+    println!("{}: OK, {s}", path.display());
+    if let Some(d) = &s.description {
+        println!("{}", d.trim());
+    }
+    Ok(0)
+}
+
+fn simulate(a: SimulateArgs) -> Result<i32> {
+    let Some(mut s) = load_scenario(&a.scenario, a.allow_infeasible)? else {
+        return Ok(2);
+    };
+    if a.no_agent_barrier {
+        s.barriers.agent = false;
+        eprintln!("warning: inter-agent collision barriers are OFF (ablation study)");
+    }
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
+    let progress = !a.quiet && std::io::stderr().is_terminal();
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let ticks = s.ticks();
+    let w = sim::run(&s, |w| {
+        if progress && last.elapsed().as_millis() >= 200 {
+            last = Instant::now();
+            let err = w.edge_errors().into_iter().fold(0.0, f64::max);
+            let (spec, m) = w.monitor().worst.smallest();
+            eprint!(
+                "\r  t = {:6.2} s  tick {}/{}  max edge error {:.2e}  smallest margin {:.3} ({})   ",
+                w.time(),
+                w.tick(),
+                ticks,
+                err,
+                m.value,
+                spec.key()
+            );
+        }
+    });
+    if progress {
+        eprintln!();
+    }
+    let summary = w.summary(RunMeta {
+        mode: "in_process".into(),
+        clock: "lockstep".into(),
+        wall_s: start.elapsed().as_secs_f64(),
+        processes: 1,
+    });
+    write_file(&a.out.join("summary.json"), &summary.to_json_pretty())?;
+    write_file(&a.out.join("trajectory.csv"), &w.trajectory_csv())?;
+    if !a.quiet {
+        println!("{}", summary.table());
+        println!("wrote {}/summary.json and trajectory.csv", a.out.display());
+    }
+    Ok(if summary.all_specs_held { 0 } else { 1 })
+}
+
+fn write_file(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}

@@ -4,8 +4,25 @@
 //!
 //! Plain synchronous Rust: no I/O, no async, no middleware. The ROS 2 nodes and the CLI are
 //! thin shells around this crate.
+//!
+//! * [`scenario`]: the file format and the resolved model; [`validate`]: the paper's assumptions;
+//! * [`geometry`]: Euler angles, `J_q`, rotations; [`potential`]: gamma, beta, the navigation
+//!   potential and its gradients; [`control`]: Theorem 1, split per agent;
+//! * [`dynamics`]: rigid bodies and RK4; [`monitor`]: the six specs; [`world`]: bodies + monitor +
+//!   recorder; [`sim`]: the in-process simulator; [`summary`]: `summary.json`.
 
+pub mod control;
+pub mod dynamics;
+pub mod geometry;
+pub mod monitor;
+pub mod potential;
 pub mod scenario;
+pub mod sim;
+pub mod state;
+pub mod summary;
 pub mod validate;
+pub mod world;
 
 pub use scenario::{AgentId, AgentParams, Edge, Obstacle, Scenario, ScenarioFile};
+pub use state::AgentState;
+pub use world::World;

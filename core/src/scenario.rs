@@ -266,6 +266,8 @@ pub struct Scenario {
     pub agents: Vec<AgentParams>,
     pub edges: Vec<Edge>,
     pub kappa: f64,
+    /// Barrier switches; all on unless an ablation study turns one off (never from a file).
+    pub barriers: crate::potential::Barriers,
     pub t_final: f64,
     pub control_period: f64,
     pub physics_step: f64,
@@ -365,6 +367,7 @@ impl ScenarioFile {
             agents,
             edges,
             kappa: self.controller.kappa,
+            barriers: Default::default(),
             t_final: s.t_final,
             control_period: s.control_period,
             physics_step: s.physics_step,

@@ -1,1 +1,383 @@
-//! Wire types (being written).
+//! Wire types of the distributed formation controller.
+//!
+//! Every type here is a plain serde struct whose field order is its CDR layout, with the ROS 2
+//! type name it travels under ([`RosMessage`]). Standard ROS 2 types are used wherever one
+//! exists (`nav_msgs/Odometry`, `geometry_msgs/WrenchStamped`, `rosgraph_msgs/Clock`, ...), so
+//! stock `ros2 topic echo` decodes them. The custom ones live in [`formation_msgs`]; this crate
+//! directory is also the ROS 2 interface package `formation_msgs` (`package.xml`,
+//! `CMakeLists.txt`, `msg/*.msg`), and a test checks that the `.msg` files and the Rust types
+//! agree field by field (see [`schema`]).
+//!
+//! No middleware here: the `ros_shell` crate puts these on DDS.
+
+use serde::{de::DeserializeOwned, Serialize};
+
+pub mod schema;
+
+/// A message type with its ROS 2 name (`PACKAGE/msg/NAME`).
+pub trait RosMessage: Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static {
+    /// ROS 2 package, e.g. `"geometry_msgs"`.
+    const PACKAGE: &'static str;
+    /// Message name inside the package, e.g. `"WrenchStamped"`.
+    const NAME: &'static str;
+
+    /// `package/msg/Name`, the form `ros2 topic list -t` prints.
+    fn ros_type_name() -> String {
+        format!("{}/msg/{}", Self::PACKAGE, Self::NAME)
+    }
+}
+
+macro_rules! ros_message {
+    ($ty:ty, $pkg:literal, $name:literal) => {
+        impl $crate::RosMessage for $ty {
+            const PACKAGE: &'static str = $pkg;
+            const NAME: &'static str = $name;
+        }
+    };
+}
+
+/// Fixed-size `float64[N]` arrays longer than serde's built-in 32 (the 6x6 covariances).
+/// Serialized as a tuple: in CDR a fixed array has no length prefix.
+pub mod big_array {
+    use serde::de::{Deserializer, Error, SeqAccess, Visitor};
+    use serde::ser::{SerializeTuple, Serializer};
+    use std::fmt;
+
+    pub fn serialize<S: Serializer, const N: usize>(v: &[f64; N], s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(N)?;
+        for x in v {
+            t.serialize_element(x)?;
+        }
+        t.end()
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+    ) -> Result<[f64; N], D::Error> {
+        struct V<const N: usize>;
+        impl<'de, const N: usize> Visitor<'de> for V<N> {
+            type Value = [f64; N];
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(f, "an array of {N} float64")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; N], A::Error> {
+                let mut out = [0.0; N];
+                for (i, slot) in out.iter_mut().enumerate() {
+                    *slot = seq
+                        .next_element()?
+                        .ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_tuple(N, V::<N>)
+    }
+}
+
+/// `builtin_interfaces`
+pub mod builtin_interfaces {
+    use serde::{Deserialize, Serialize};
+
+    /// `builtin_interfaces/Time`: seconds and nanoseconds.
+    #[derive(
+        Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+    )]
+    pub struct Time {
+        pub sec: i32,
+        pub nanosec: u32,
+    }
+    ros_message!(Time, "builtin_interfaces", "Time");
+
+    impl Time {
+        /// From integer nanoseconds since the epoch of the clock (exact).
+        pub fn from_nanos(ns: u64) -> Time {
+            Time {
+                sec: (ns / 1_000_000_000) as i32,
+                nanosec: (ns % 1_000_000_000) as u32,
+            }
+        }
+        /// Integer nanoseconds (exact); `None` for negative times.
+        pub fn to_nanos(self) -> Option<u64> {
+            if self.sec < 0 {
+                None
+            } else {
+                Some(self.sec as u64 * 1_000_000_000 + self.nanosec as u64)
+            }
+        }
+        /// Seconds as f64 (for display).
+        pub fn as_secs_f64(self) -> f64 {
+            self.sec as f64 + self.nanosec as f64 * 1e-9
+        }
+    }
+}
+
+/// `std_msgs`
+pub mod std_msgs {
+    use super::builtin_interfaces::Time;
+    use serde::{Deserialize, Serialize};
+
+    /// `std_msgs/Header`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Header {
+        pub stamp: Time,
+        pub frame_id: String,
+    }
+    ros_message!(Header, "std_msgs", "Header");
+}
+
+/// `geometry_msgs`
+pub mod geometry_msgs {
+    use super::std_msgs::Header;
+    use serde::{Deserialize, Serialize};
+
+    /// `geometry_msgs/Vector3`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Vector3 {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+    ros_message!(Vector3, "geometry_msgs", "Vector3");
+
+    /// `geometry_msgs/Point`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Point {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+    ros_message!(Point, "geometry_msgs", "Point");
+
+    /// `geometry_msgs/Quaternion` (the ROS default is the identity, w = 1).
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+    pub struct Quaternion {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+        pub w: f64,
+    }
+    ros_message!(Quaternion, "geometry_msgs", "Quaternion");
+
+    impl Default for Quaternion {
+        fn default() -> Self {
+            Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            }
+        }
+    }
+
+    /// `geometry_msgs/Pose`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Pose {
+        pub position: Point,
+        pub orientation: Quaternion,
+    }
+    ros_message!(Pose, "geometry_msgs", "Pose");
+
+    /// `geometry_msgs/PoseStamped`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct PoseStamped {
+        pub header: Header,
+        pub pose: Pose,
+    }
+    ros_message!(PoseStamped, "geometry_msgs", "PoseStamped");
+
+    /// `geometry_msgs/Twist`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Twist {
+        pub linear: Vector3,
+        pub angular: Vector3,
+    }
+    ros_message!(Twist, "geometry_msgs", "Twist");
+
+    /// `geometry_msgs/Wrench`: force [N] and torque [N m].
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Wrench {
+        pub force: Vector3,
+        pub torque: Vector3,
+    }
+    ros_message!(Wrench, "geometry_msgs", "Wrench");
+
+    /// `geometry_msgs/WrenchStamped`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct WrenchStamped {
+        pub header: Header,
+        pub wrench: Wrench,
+    }
+    ros_message!(WrenchStamped, "geometry_msgs", "WrenchStamped");
+
+    /// `geometry_msgs/PoseWithCovariance` (row-major 6x6 covariance of x, y, z, rot x, rot y, rot z).
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+    pub struct PoseWithCovariance {
+        pub pose: Pose,
+        #[serde(with = "crate::big_array")]
+        pub covariance: [f64; 36],
+    }
+    ros_message!(PoseWithCovariance, "geometry_msgs", "PoseWithCovariance");
+
+    impl Default for PoseWithCovariance {
+        fn default() -> Self {
+            PoseWithCovariance {
+                pose: Pose::default(),
+                covariance: [0.0; 36],
+            }
+        }
+    }
+
+    /// `geometry_msgs/TwistWithCovariance`
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+    pub struct TwistWithCovariance {
+        pub twist: Twist,
+        #[serde(with = "crate::big_array")]
+        pub covariance: [f64; 36],
+    }
+    ros_message!(TwistWithCovariance, "geometry_msgs", "TwistWithCovariance");
+
+    impl Default for TwistWithCovariance {
+        fn default() -> Self {
+            TwistWithCovariance {
+                twist: Twist::default(),
+                covariance: [0.0; 36],
+            }
+        }
+    }
+}
+
+/// `nav_msgs`
+pub mod nav_msgs {
+    use super::geometry_msgs::{PoseWithCovariance, TwistWithCovariance};
+    use super::std_msgs::Header;
+    use serde::{Deserialize, Serialize};
+
+    /// `nav_msgs/Odometry`: pose in `header.frame_id`, twist in `child_frame_id` (body frame).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Odometry {
+        pub header: Header,
+        pub child_frame_id: String,
+        pub pose: PoseWithCovariance,
+        pub twist: TwistWithCovariance,
+    }
+    ros_message!(Odometry, "nav_msgs", "Odometry");
+}
+
+/// `rosgraph_msgs`
+pub mod rosgraph_msgs {
+    use super::builtin_interfaces::Time;
+    use serde::{Deserialize, Serialize};
+
+    /// `rosgraph_msgs/Clock`: the simulation time, on `/clock`.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Clock {
+        pub clock: Time,
+    }
+    ros_message!(Clock, "rosgraph_msgs", "Clock");
+}
+
+/// The custom interface package `formation_msgs` (`msg/*.msg` beside this crate).
+pub mod formation_msgs {
+    use super::std_msgs::Header;
+    use serde::{Deserialize, Serialize};
+
+    /// `formation_msgs/AgentState`: the exact state of one agent at a tick (see `msg/AgentState.msg`).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct AgentState {
+        pub header: Header,
+        pub tick: u64,
+        pub id: u32,
+        /// `[px, py, pz, phi, theta, psi]`
+        pub x: [f64; 6],
+        /// `[vx, vy, vz, wx, wy, wz]`, angular velocity in the inertial frame
+        pub v: [f64; 6],
+    }
+    ros_message!(AgentState, "formation_msgs", "AgentState");
+
+    /// `formation_msgs/GradientTerm`: `grad_{x_target} phi_source`.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GradientTerm {
+        pub target: u32,
+        pub grad: [f64; 6],
+    }
+    ros_message!(GradientTerm, "formation_msgs", "GradientTerm");
+
+    /// `formation_msgs/GradientTerms`: everything agent `source` computed at `tick`.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GradientTerms {
+        pub header: Header,
+        pub tick: u64,
+        pub source: u32,
+        pub terms: Vec<GradientTerm>,
+    }
+    ros_message!(GradientTerms, "formation_msgs", "GradientTerms");
+
+    /// `formation_msgs/NodeStatus`: life cycle of a node (see `msg/NodeStatus.msg`).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct NodeStatus {
+        pub header: Header,
+        pub node: String,
+        pub id: u32,
+        pub state: u8,
+        pub tick: u64,
+        pub message: String,
+    }
+    ros_message!(NodeStatus, "formation_msgs", "NodeStatus");
+
+    impl NodeStatus {
+        pub const STARTING: u8 = 0;
+        pub const READY: u8 = 1;
+        pub const RUNNING: u8 = 2;
+        pub const DONE: u8 = 3;
+        pub const FAILED: u8 = 4;
+
+        /// The constant's name for `state`, for logs.
+        pub fn state_name(state: u8) -> &'static str {
+            match state {
+                Self::STARTING => "STARTING",
+                Self::READY => "READY",
+                Self::RUNNING => "RUNNING",
+                Self::DONE => "DONE",
+                Self::FAILED => "FAILED",
+                _ => "UNKNOWN",
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::builtin_interfaces::Time;
+    use super::*;
+
+    #[test]
+    fn time_nanos_round_trip_is_exact() {
+        for ns in [
+            0u64,
+            1,
+            999_999_999,
+            1_000_000_000,
+            30_000_000_000,
+            12_345_678_901,
+        ] {
+            assert_eq!(Time::from_nanos(ns).to_nanos(), Some(ns));
+        }
+        assert_eq!(
+            Time {
+                sec: -1,
+                nanosec: 0
+            }
+            .to_nanos(),
+            None
+        );
+    }
+
+    #[test]
+    fn type_names() {
+        assert_eq!(nav_msgs::Odometry::ros_type_name(), "nav_msgs/msg/Odometry");
+        assert_eq!(
+            formation_msgs::GradientTerms::ros_type_name(),
+            "formation_msgs/msg/GradientTerms"
+        );
+    }
+}

@@ -1,0 +1,302 @@
+//! The run summary: `summary.json` (the contract of DESIGN.md section 4, other tools read these
+//! keys) and the human table printed at the end of a run.
+
+use crate::monitor::Spec;
+use crate::world::World;
+use serde::Serialize;
+use std::fmt::Write;
+
+/// How the run was made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunMeta {
+    /// "in_process" or "distributed".
+    pub mode: String,
+    /// "lockstep" or "realtime".
+    pub clock: String,
+    pub wall_s: f64,
+    /// OS processes that took part.
+    pub processes: u32,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub mode: String,
+    pub clock: String,
+    pub t_final: f64,
+    pub ticks: u64,
+    pub wall_s: f64,
+    pub processes: u32,
+    pub all_specs_held: bool,
+    pub specs: Specs,
+    pub edges: Vec<EdgeSummary>,
+    pub agents: Vec<AgentSummary>,
+    /// First violation of each spec, in time order (empty when all held).
+    pub violations: Vec<ViolationSummary>,
+    /// Set when the formation did not converge: why (a stall in a local minimum, or still moving).
+    pub convergence: Convergence,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Specs {
+    pub formation: FormationSpec,
+    pub agent_collision: MarginSpec,
+    pub obstacle_collision: MarginSpec,
+    pub workspace_boundary: MarginSpec,
+    pub connectivity: MarginSpec,
+    pub singularity: SingularitySpec,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FormationSpec {
+    pub held: bool,
+    pub max_final_error: f64,
+    pub tolerance: f64,
+}
+
+/// A spec judged by a margin that must stay positive. `min_margin` is null in JSON when there
+/// is nothing to measure (e.g. no obstacles).
+#[derive(Debug, Clone, Serialize)]
+pub struct MarginSpec {
+    pub held: bool,
+    pub min_margin: Option<f64>,
+    /// What attained the minimum, and when.
+    pub at: String,
+    pub t: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SingularitySpec {
+    pub held: bool,
+    pub max_abs_theta: f64,
+    pub at: String,
+    pub t: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EdgeSummary {
+    pub i: u32,
+    pub j: u32,
+    pub final_error: f64,
+    /// Time after which the error stayed below the tolerance; null if it never settled.
+    pub settling_time: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct AgentSummary {
+    pub id: u32,
+    pub final_gamma: f64,
+    pub min_beta: f64,
+    pub max_control_norm: f64,
+    pub final_speed: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ViolationSummary {
+    pub spec: String,
+    pub t: f64,
+    pub margin: f64,
+    pub at: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Convergence {
+    pub converged: bool,
+    /// "converged", "stalled" (velocity ~ 0 with an edge error above the tolerance: a local
+    /// minimum of the potential) or "not_settled" (still moving at t_final).
+    pub status: String,
+    pub message: String,
+    pub max_final_speed: f64,
+}
+
+/// Below this speed [m/s or rad/s] at t_final an unconverged formation counts as stalled.
+pub const STALL_SPEED: f64 = 1e-3;
+
+pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
+    let s = w.scenario();
+    let errors = w.edge_errors();
+    let settling = w.settling_times();
+    let max_final_error = errors.iter().cloned().fold(0.0, f64::max);
+    let formation_held = errors.iter().all(|e| *e < s.tolerance);
+    let mon = w.monitor();
+    let margin_spec = |spec: Spec| {
+        let m = mon.worst.get(spec);
+        let k = Spec::ALL.iter().position(|x| *x == spec).unwrap_or(0);
+        MarginSpec {
+            held: mon.held(spec),
+            min_margin: if m.value.is_infinite() { None } else { Some(m.value) },
+            at: m.at.clone(),
+            t: mon.worst_t[k],
+        }
+    };
+    let sing = margin_spec(Spec::Singularity);
+    let specs = Specs {
+        formation: FormationSpec {
+            held: formation_held,
+            max_final_error,
+            tolerance: s.tolerance,
+        },
+        agent_collision: margin_spec(Spec::AgentCollision),
+        obstacle_collision: margin_spec(Spec::ObstacleCollision),
+        workspace_boundary: margin_spec(Spec::WorkspaceBoundary),
+        connectivity: margin_spec(Spec::Connectivity),
+        singularity: SingularitySpec {
+            held: sing.held,
+            max_abs_theta: std::f64::consts::FRAC_PI_2 - sing.min_margin.unwrap_or(f64::NAN),
+            at: sing.at,
+            t: sing.t,
+        },
+    };
+    let all_specs_held = formation_held && Spec::ALL.iter().all(|k| mon.held(*k));
+    let agents: Vec<AgentSummary> = s
+        .agents
+        .iter()
+        .zip(w.stats())
+        .zip(w.states())
+        .map(|((a, st), x)| AgentSummary {
+            id: a.id,
+            final_gamma: st.gamma,
+            min_beta: st.min_beta,
+            max_control_norm: st.max_control_norm,
+            final_speed: x.v.norm(),
+        })
+        .collect();
+    let max_final_speed = agents.iter().map(|a| a.final_speed).fold(0.0, f64::max);
+    let convergence = if formation_held {
+        Convergence {
+            converged: true,
+            status: "converged".into(),
+            message: format!("every edge error below {:e}", s.tolerance),
+            max_final_speed,
+        }
+    } else if max_final_speed < STALL_SPEED {
+        Convergence {
+            converged: false,
+            status: "stalled".into(),
+            message: format!(
+                "STALLED: the bodies are at rest (max speed {max_final_speed:.2e}) with an edge error \
+                 of {max_final_error:.3e} > {:e}: a local minimum of the potential (or an \
+                 infeasible formation)",
+                s.tolerance
+            ),
+            max_final_speed,
+        }
+    } else {
+        Convergence {
+            converged: false,
+            status: "not_settled".into(),
+            message: format!(
+                "NOT CONVERGED by t = {} s: max edge error {max_final_error:.3e} > {:e}, still \
+                 moving (max speed {max_final_speed:.2e}); a longer t_final may converge",
+                s.t_final, s.tolerance
+            ),
+            max_final_speed,
+        }
+    };
+    Summary {
+        scenario: s.name.clone(),
+        mode: meta.mode,
+        clock: meta.clock,
+        t_final: s.t_final,
+        ticks: w.tick(),
+        wall_s: meta.wall_s,
+        processes: meta.processes,
+        all_specs_held,
+        specs,
+        edges: s
+            .edges
+            .iter()
+            .zip(errors.iter().zip(settling))
+            .map(|(e, (err, st))| EdgeSummary {
+                i: e.i,
+                j: e.j,
+                final_error: *err,
+                settling_time: st,
+            })
+            .collect(),
+        agents,
+        violations: mon
+            .violations
+            .iter()
+            .map(|v| ViolationSummary {
+                spec: v.spec.key().into(),
+                t: v.t,
+                margin: v.margin,
+                at: v.at.clone(),
+            })
+            .collect(),
+        convergence,
+    }
+}
+
+impl Summary {
+    pub fn to_json_pretty(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+    }
+
+    /// The human table printed at the end of a run.
+    pub fn table(&self) -> String {
+        let mut o = String::new();
+        let ok = |h: bool| if h { "held" } else { "VIOLATED" };
+        let _ = writeln!(
+            o,
+            "scenario {} ({}, {}): {} ticks to t = {} s in {:.2} s wall, {} process(es)",
+            self.scenario, self.mode, self.clock, self.ticks, self.t_final, self.wall_s, self.processes
+        );
+        let _ = writeln!(o, "\n  edge    final error   settling time");
+        for e in &self.edges {
+            let st = e.settling_time.map_or("never".to_string(), |t| format!("{t:.2} s"));
+            let _ = writeln!(o, "  {:>2}-{:<2}   {:>11.3e}   {st:>13}", e.i, e.j, e.final_error);
+        }
+        let _ = writeln!(o, "\n  agent   final gamma     min beta     max |u|");
+        for a in &self.agents {
+            let _ = writeln!(
+                o,
+                "  {:>5}   {:>11.3e}   {:>10.3e}   {:>9.1}",
+                a.id, a.final_gamma, a.min_beta, a.max_control_norm
+            );
+        }
+        let sp = &self.specs;
+        let _ = writeln!(o, "\n  spec                  margin        status");
+        let _ = writeln!(
+            o,
+            "  formation             {:>10.3e}    {} (max final edge error, tolerance {:e})",
+            sp.formation.max_final_error,
+            ok(sp.formation.held),
+            sp.formation.tolerance
+        );
+        for (name, m) in [
+            ("agent_collision", &sp.agent_collision),
+            ("obstacle_collision", &sp.obstacle_collision),
+            ("workspace_boundary", &sp.workspace_boundary),
+            ("connectivity", &sp.connectivity),
+        ] {
+            let v = m.min_margin.map_or("-".to_string(), |v| format!("{v:.4}"));
+            let _ = writeln!(o, "  {name:<20}  {v:>10}    {} (min at t = {:.2} s, {})", ok(m.held), m.t, m.at);
+        }
+        let _ = writeln!(
+            o,
+            "  singularity           {:>10.4}    {} (max |theta| at t = {:.2} s, {})",
+            sp.singularity.max_abs_theta,
+            ok(sp.singularity.held),
+            sp.singularity.t,
+            sp.singularity.at
+        );
+        for v in &self.violations {
+            let _ = writeln!(o, "  !! {} VIOLATED at t = {:.4} s: {} (margin {:.6})", v.spec, v.t, v.at, v.margin);
+        }
+        if !self.convergence.converged {
+            let _ = writeln!(o, "  !! {}", self.convergence.message);
+        }
+        let _ = writeln!(
+            o,
+            "\n{}",
+            if self.all_specs_held {
+                "ALL SIX SPECS HELD"
+            } else {
+                "SPECS VIOLATED: see above"
+            }
+        );
+        o
+    }
+}

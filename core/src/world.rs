@@ -1,0 +1,283 @@
+//! The world: every rigid body, integrated over one control period per tick with the wrenches
+//! held (zero-order hold), the spec monitor run at every physics step, and a recorder.
+//! The in-process simulator and the distributed `world_node` both drive this object.
+
+use crate::control::{self, Observation};
+use crate::dynamics::rk4_step;
+use crate::monitor::{Margins, SpecMonitor};
+use crate::potential;
+use crate::scenario::Scenario;
+use crate::state::AgentState;
+use crate::summary::{self, RunMeta, Summary};
+use nalgebra::Vector6;
+
+/// Per-agent quantities the summary reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentStats {
+    pub min_beta: f64,
+    pub max_control_norm: f64,
+    pub gamma: f64,
+    pub beta: f64,
+}
+
+/// A mismatch between the wrenches handed to [`World::step`] and the scenario.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    #[error("expected {expected} wrenches (one per agent), got {got}")]
+    WrongCount { expected: usize, got: usize },
+    #[error("the run is over: all {0} ticks were stepped")]
+    Finished(u64),
+}
+
+/// Rigid bodies + spec monitor + recorder.
+#[derive(Debug, Clone)]
+pub struct World {
+    scenario: Scenario,
+    states: Vec<AgentState>,
+    tick: u64,
+    monitor: SpecMonitor,
+    margins: Margins,
+    stats: Vec<AgentStats>,
+    /// Per edge: the last tick time at which its error was at or above the tolerance.
+    edge_last_above: Vec<Option<f64>>,
+    recording: bool,
+    rows: Vec<Vec<f64>>,
+}
+
+/// Number of recorded values per agent in a trajectory row: x(6) v(6) gamma beta u(6).
+const PER_AGENT: usize = 20;
+
+impl World {
+    /// All bodies at rest at their initial poses (t = 0, tick 0), recording on.
+    pub fn new(s: &Scenario) -> World {
+        let states: Vec<AgentState> = s
+            .agents
+            .iter()
+            .map(|a| AgentState::at_rest(a.p0, a.q0))
+            .collect();
+        let mut monitor = SpecMonitor::default();
+        let margins = monitor.observe(s, 0.0, &states);
+        World {
+            scenario: s.clone(),
+            stats: vec![
+                AgentStats {
+                    min_beta: f64::INFINITY,
+                    max_control_norm: 0.0,
+                    gamma: f64::NAN,
+                    beta: f64::NAN,
+                };
+                s.agents.len()
+            ],
+            edge_last_above: vec![None; s.edges.len()],
+            states,
+            tick: 0,
+            monitor,
+            margins,
+            recording: true,
+            rows: Vec::new(),
+        }
+    }
+
+    /// Turns the per-tick trajectory recording off (large benchmarks).
+    pub fn without_recording(mut self) -> World {
+        self.recording = false;
+        self
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The current control tick k (the states are those at t_k).
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// `t_k = k * control_period`.
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.scenario.control_period
+    }
+
+    /// States at t_k, in the order of `scenario.agents` (ascending id).
+    pub fn states(&self) -> &[AgentState] {
+        &self.states
+    }
+
+    /// The states as every agent receives them from the world.
+    pub fn observations(&self) -> Vec<Observation> {
+        self.scenario
+            .agents
+            .iter()
+            .zip(&self.states)
+            .map(|(a, st)| Observation { id: a.id, x: st.x })
+            .collect()
+    }
+
+    pub fn monitor(&self) -> &SpecMonitor {
+        &self.monitor
+    }
+
+    /// Margins at the last physics step.
+    pub fn margins(&self) -> &Margins {
+        &self.margins
+    }
+
+    /// gamma and beta of each agent at the last tick.
+    pub fn stats(&self) -> &[AgentStats] {
+        &self.stats
+    }
+
+    /// Whether every tick of [0, t_final] was stepped.
+    pub fn done(&self) -> bool {
+        self.tick >= self.scenario.ticks()
+    }
+
+    /// Current error `||x_i - x_j - x_ij,des||` of every formation edge.
+    pub fn edge_errors(&self) -> Vec<f64> {
+        let s = &self.scenario;
+        s.edges
+            .iter()
+            .map(|e| match (s.index_of(e.i), s.index_of(e.j)) {
+                (Some(i), Some(j)) => (self.states[i].x - self.states[j].x - e.x_des).norm(),
+                _ => f64::NAN,
+            })
+            .collect()
+    }
+
+    /// Applies the wrenches `u` (one per agent, ascending id) over one control period:
+    /// records tick k, integrates the physics substeps with `u` held, checks the specs at every
+    /// substep, and advances to tick k + 1.
+    pub fn step(&mut self, u: &[Vector6<f64>]) -> Result<(), StepError> {
+        let n = self.scenario.agents.len();
+        if u.len() != n {
+            return Err(StepError::WrongCount {
+                expected: n,
+                got: u.len(),
+            });
+        }
+        if self.done() {
+            return Err(StepError::Finished(self.tick));
+        }
+        self.observe_tick(Some(u));
+        let s = &self.scenario;
+        let substeps = s.substeps();
+        let h = s.control_period / substeps as f64;
+        let t0 = self.time();
+        for sub in 1..=substeps {
+            for (i, state) in self.states.iter_mut().enumerate() {
+                *state = rk4_step(&s.agents[i], s.gravity, state, &u[i], h);
+            }
+            let t = t0 + sub as f64 * h;
+            self.margins = self.monitor.observe(s, t, &self.states);
+        }
+        self.tick += 1;
+        if self.done() {
+            self.observe_tick(None);
+        }
+        Ok(())
+    }
+
+    /// Evaluates gamma/beta of every agent on the true states, updates the statistics and,
+    /// when recording, stores the row of this tick.
+    fn observe_tick(&mut self, u: Option<&[Vector6<f64>]>) {
+        let s = &self.scenario;
+        let t = self.time();
+        let obs = self.observations();
+        let mut row = Vec::with_capacity(1 + PER_AGENT * s.agents.len() + 5);
+        row.push(t);
+        for (i, a) in s.agents.iter().enumerate() {
+            let x = self.states[i].x;
+            let (gamma, beta) = match control::evaluate(s, a.id, &x, &obs) {
+                Ok(ev) => (ev.gamma, ev.beta),
+                Err(_) => {
+                    let g = potential::gamma(s, a.id, &x, |j| {
+                        s.index_of(j).map(|k| self.states[k].x)
+                    });
+                    (g, 0.0)
+                }
+            };
+            let st = &mut self.stats[i];
+            st.gamma = gamma;
+            st.beta = beta;
+            st.min_beta = st.min_beta.min(beta);
+            if let Some(u) = u {
+                st.max_control_norm = st.max_control_norm.max(u[i].norm());
+            }
+            if self.recording {
+                row.extend(x.iter());
+                row.extend(self.states[i].v.iter());
+                row.push(gamma);
+                row.push(beta);
+                match u {
+                    Some(u) => row.extend(u[i].iter()),
+                    None => row.extend([f64::NAN; 6]),
+                }
+            }
+        }
+        for (e, err) in self.edge_errors().into_iter().enumerate() {
+            if !(err < s.tolerance) {
+                self.edge_last_above[e] = Some(t);
+            }
+        }
+        if self.recording {
+            let m = &self.margins;
+            row.extend([
+                m.agent_collision.value,
+                m.obstacle_collision.value,
+                m.workspace_boundary.value,
+                m.connectivity.value,
+                m.singularity.value,
+            ]);
+            self.rows.push(row);
+        }
+    }
+
+    /// The settling time of each edge: from then on its error stayed below the tolerance
+    /// (`None` if it never settled).
+    pub fn settling_times(&self) -> Vec<Option<f64>> {
+        let end = self.time();
+        let dt = self.scenario.control_period;
+        self.edge_last_above
+            .iter()
+            .map(|last| match *last {
+                None => Some(0.0),
+                Some(t) if t >= end - 1e-9 => None,
+                Some(t) => Some(t + dt),
+            })
+            .collect()
+    }
+
+    /// The run summary (DESIGN.md section 4).
+    pub fn summary(&self, meta: RunMeta) -> Summary {
+        summary::build(self, meta)
+    }
+
+    /// `trajectory.csv`: one row per control tick (and one at t_final): t, then per agent
+    /// p, q, v, gamma, beta, u (u empty in the final row), then the five spec margins.
+    /// Floats are written in Rust's shortest round-trip form, so the file is exact.
+    pub fn trajectory_csv(&self) -> String {
+        let s = &self.scenario;
+        let mut out = String::from("t");
+        for a in &s.agents {
+            for c in [
+                "px", "py", "pz", "phi", "theta", "psi", "vx", "vy", "vz", "wx", "wy", "wz",
+                "gamma", "beta", "fx", "fy", "fz", "tx", "ty", "tz",
+            ] {
+                out.push_str(&format!(",a{}_{c}", a.id));
+            }
+        }
+        out.push_str(",m_agent_collision,m_obstacle_collision,m_workspace_boundary,m_connectivity,m_singularity\n");
+        for row in &self.rows {
+            for (k, v) in row.iter().enumerate() {
+                if k > 0 {
+                    out.push(',');
+                }
+                if !v.is_nan() {
+                    out.push_str(&format!("{v}"));
+                }
+            }
+            out.push('\n');
+        }
+        out
+    }
+}

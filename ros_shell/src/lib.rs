@@ -1,0 +1,713 @@
+//! Shared ROS 2 plumbing of the formation nodes (`world_node`, `agent_node`).
+//!
+//! * One `ros2-client` [`Context`] (one DDS participant) and one [`Node`] per process, on the
+//!   domain of `ROS_DOMAIN_ID` ([`domain_id_from_env`]; `Context::new()` would ignore it).
+//! * The QoS choices of the project ([`qos`]), written down in `docs/distributed.md`.
+//! * A synchronous mio poll loop ([`Shell::wait`]): every subscription and the participant's
+//!   status listener wake the same `Poll`; callers then drain every subscription with
+//!   [`Sub::take_all`]. No async runtime, no background executor, so each node's control
+//!   flow is a plain loop.
+//! * Discovery bookkeeping without ros2-client's `Spinner` (the spinner subscribes `/clock` as
+//!   `builtin_interfaces/Time`, which would give `/clock` a second type in the graph):
+//!   [`Shell::discovery`] counts the remote readers/writers of each topic straight from the
+//!   DDS discovery database, and [`Shell::lost_participants`] reports remote participants the
+//!   DDS layer has lost (disposed or lease expired).
+//! * Clean shutdown: [`install_signal_handlers`] turns SIGINT/SIGTERM into a flag the loops
+//!   poll, so a node returns from `main` and drops its participant, which tells the other
+//!   participants it is gone instead of leaving a stale entry for the lease time.
+
+use anyhow::{anyhow, bail, Context as _, Result};
+use formation_msgs::RosMessage;
+use ros2_client::dds::rustdds::{
+    self, mio1, DomainParticipantStatusEvent, LostReason, RTPSEntity, StatusEvented, GUID,
+};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
+    QosProfile, Subscription,
+};
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+use std::time::{Duration, Instant};
+
+pub use ros2_client;
+
+pub mod qos {
+    //! The QoS profiles of every topic. See `docs/distributed.md` ("QoS").
+    use ros2_client::qos::{Durability, History, Liveliness, Reliability, WhenFull};
+    use ros2_client::QosProfile;
+    use std::time::Duration;
+
+    /// Depth of the keep-last history on the controller topics. Lockstep has at most two
+    /// samples of one topic in flight; realtime only ever wants the newest.
+    pub const CONTROL_DEPTH: usize = 16;
+
+    /// How long a reliable `publish` may wait for room in the send window before it fails.
+    /// The window is 8192 unacknowledged samples (RustDDS default), so this only bites when a
+    /// matched reader has stopped acknowledging for thousands of samples.
+    pub const WRITE_BLOCK: Duration = Duration::from_secs(2);
+
+    /// The controller topics (`/agent_<i>/state`, `/agent_<i>/gradient_terms`,
+    /// `/agent_<i>/wrench`, `*/status`): reliable, transient-local, keep-last 16.
+    ///
+    /// * Reliable: a lockstep run must not lose a sample; a reliable writer also serves
+    ///   best-effort readers, and rclpy's default subscription (reliable, volatile, keep-last
+    ///   10) matches it.
+    /// * Transient-local: a reader that matches late (discovery is per endpoint, so two
+    ///   processes may see each other's endpoints at different moments) still gets the samples
+    ///   written before the match, so no start-up race can swallow tick 0. A volatile reader
+    ///   (rclpy's default) matches a transient-local writer.
+    pub const fn control() -> QosProfile {
+        QosProfile {
+            reliability: Reliability::Reliable {
+                when_full: WhenFull::Wait(WRITE_BLOCK),
+            },
+            durability: Durability::TransientLocal,
+            history: History::KeepLast {
+                depth: CONTROL_DEPTH,
+            },
+            deadline: None,
+            lifespan: None,
+            liveliness: Liveliness::Automatic,
+            liveliness_lease: None,
+        }
+    }
+
+    /// Tool-facing topics (`/agent_<i>/odom`, `/clock`): exactly rclpy's default profile
+    /// (reliable, volatile, keep-last 10).
+    pub const fn tools() -> QosProfile {
+        QosProfile {
+            reliability: Reliability::Reliable {
+                when_full: WhenFull::Wait(WRITE_BLOCK),
+            },
+            durability: Durability::Volatile,
+            history: History::KeepLast { depth: 10 },
+            deadline: None,
+            lifespan: None,
+            liveliness: Liveliness::Automatic,
+            liveliness_lease: None,
+        }
+    }
+}
+
+pub mod names {
+    //! Node and topic names.
+
+    /// Namespace of agent `id`: `/agent_<id>`.
+    pub fn agent_ns(id: u32) -> String {
+        format!("/agent_{id}")
+    }
+    /// Base name of agent `id`'s node (in the root namespace): `agent_<id>`, so its fully
+    /// qualified name is `/agent_<id>`.
+    pub fn agent_node(id: u32) -> String {
+        format!("agent_{id}")
+    }
+    /// `/agent_<id>/<leaf>`
+    pub fn agent_topic(id: u32, leaf: &str) -> String {
+        format!("/agent_{id}/{leaf}")
+    }
+    pub const WORLD_NODE: &str = "world";
+    pub const WORLD_STATUS: &str = "/world/status";
+    pub const CLOCK: &str = "/clock";
+    pub const STATE: &str = "state";
+    pub const ODOM: &str = "odom";
+    pub const WRENCH: &str = "wrench";
+    pub const GRADIENT_TERMS: &str = "gradient_terms";
+    pub const STATUS: &str = "status";
+    /// The DDS topic name of a ROS topic (`/a/b` -> `rt/a/b`).
+    pub fn dds_topic(ros_topic: &str) -> String {
+        format!("rt/{}", ros_topic.trim_start_matches('/'))
+    }
+}
+
+/// `ROS_DOMAIN_ID` (0 when unset or empty); an error for a value that is not 0..=232.
+pub fn domain_id_from_env() -> Result<u16> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(s) if s.trim().is_empty() => Ok(0),
+        Ok(s) => {
+            let d: u16 = s
+                .trim()
+                .parse()
+                .map_err(|_| anyhow!("ROS_DOMAIN_ID={s:?} is not a number"))?;
+            if d > 232 {
+                bail!("ROS_DOMAIN_ID={d} is out of range (0..=232)");
+            }
+            Ok(d)
+        }
+    }
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+static STOP_SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_stop_signal(sig: libc::c_int) {
+    STOP_SIGNAL.store(sig, Ordering::SeqCst);
+    STOP.store(true, Ordering::SeqCst);
+}
+
+/// SIGINT and SIGTERM set a flag ([`stop_requested`]) instead of killing the process, so the
+/// loops can return and drop the DDS participant cleanly. A second signal of either kind
+/// kills the process at once (the handler is installed with `SA_RESETHAND`).
+pub fn install_signal_handlers() {
+    unsafe {
+        let mut sa: libc::sigaction = std::mem::zeroed();
+        sa.sa_sigaction = on_stop_signal as *const () as usize;
+        sa.sa_flags = libc::SA_RESETHAND;
+        libc::sigemptyset(&mut sa.sa_mask);
+        libc::sigaction(libc::SIGINT, &sa, std::ptr::null_mut());
+        libc::sigaction(libc::SIGTERM, &sa, std::ptr::null_mut());
+    }
+}
+
+/// Whether SIGINT/SIGTERM arrived (after [`install_signal_handlers`]).
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::SeqCst)
+}
+
+/// The signal that set [`stop_requested`] (0 if none).
+pub fn stop_signal() -> i32 {
+    STOP_SIGNAL.load(Ordering::SeqCst)
+}
+
+/// A typed publisher on one topic.
+pub struct Pub<M: RosMessage> {
+    inner: Publisher<M>,
+    pub topic: String,
+}
+
+impl<M: RosMessage> Pub<M> {
+    /// Publishes; an error names the topic.
+    pub fn publish(&self, msg: M) -> Result<()> {
+        self.inner
+            .publish(msg)
+            .map_err(|e| anyhow!("publish on {} failed: {e:?}", self.topic))
+    }
+    pub fn guid(&self) -> GUID {
+        self.inner.guid()
+    }
+}
+
+/// A typed subscription on one topic, registered with its [`Shell`]'s poll.
+pub struct Sub<M: RosMessage> {
+    inner: Subscription<M>,
+    pub topic: String,
+}
+
+impl<M: RosMessage> Sub<M> {
+    /// Every sample that has arrived, oldest first. Call after each [`Shell::wait`]: the
+    /// wake-ups are edge-triggered.
+    pub fn take_all(&self) -> Result<Vec<M>> {
+        let mut out = Vec::new();
+        loop {
+            match self.inner.take() {
+                Ok(Some((m, _info))) => out.push(m),
+                Ok(None) => return Ok(out),
+                Err(e) => return Err(anyhow!("receive on {} failed: {e:?}", self.topic)),
+            }
+        }
+    }
+    pub fn guid(&self) -> GUID {
+        self.inner.guid()
+    }
+}
+
+/// Remote endpoints seen by DDS discovery, per DDS topic name.
+#[derive(Debug, Default, Clone)]
+pub struct Discovery {
+    /// DDS topic -> remote writers (GUIDs of other participants only).
+    pub writers: HashMap<String, Vec<GUID>>,
+    /// DDS topic -> remote readers.
+    pub readers: HashMap<String, Vec<GUID>>,
+}
+
+impl Discovery {
+    /// Remote writers on a ROS topic (`/agent_1/state`).
+    pub fn writer_count(&self, ros_topic: &str) -> usize {
+        self.writers
+            .get(&names::dds_topic(ros_topic))
+            .map_or(0, Vec::len)
+    }
+    /// Remote readers on a ROS topic.
+    pub fn reader_count(&self, ros_topic: &str) -> usize {
+        self.readers
+            .get(&names::dds_topic(ros_topic))
+            .map_or(0, Vec::len)
+    }
+    /// The participants that write a ROS topic.
+    pub fn writer_participants(&self, ros_topic: &str) -> Vec<GuidPrefix> {
+        self.writers
+            .get(&names::dds_topic(ros_topic))
+            .map(|v| v.iter().map(prefix_of).collect())
+            .unwrap_or_default()
+    }
+}
+
+/// A DDS participant (one process) by its GUID prefix.
+pub type GuidPrefix = [u8; 12];
+
+/// The participant part of an endpoint GUID.
+pub fn prefix_of(guid: &GUID) -> GuidPrefix {
+    let mut p = [0u8; 12];
+    p.copy_from_slice(&guid.to_bytes()[..12]);
+    p
+}
+
+/// A remote participant that the DDS layer reports gone.
+#[derive(Debug, Clone)]
+pub struct Lost {
+    pub participant: GuidPrefix,
+    /// `"disposed"` (it said goodbye) or `"lease expired after ..."`.
+    pub reason: String,
+}
+
+const STATUS_TOKEN: mio1::Token = mio1::Token(0);
+
+/// One process's ROS 2 presence: participant, node, poll.
+pub struct Shell {
+    pub context: Context,
+    pub node: Node,
+    poll: mio1::Poll,
+    events: mio1::Events,
+    status: rustdds::DomainParticipantStatusListener,
+    next_token: usize,
+    own_prefix: GuidPrefix,
+    lost: Vec<Lost>,
+    gone: HashSet<GuidPrefix>,
+}
+
+impl Shell {
+    /// A participant on `domain` and a node `/<base_name>` (root namespace).
+    pub fn new(base_name: &str, domain: u16) -> Result<Shell> {
+        let context = Context::with_options(ContextOptions::new().domain_id(domain))
+            .map_err(|e| anyhow!("cannot create the DDS participant on domain {domain}: {e:?}"))?;
+        let node_name = NodeName::new("/", base_name)
+            .map_err(|e| anyhow!("bad node name {base_name:?}: {e:?}"))?;
+        // No parameter services yet (they need the Spinner, see the crate docs); rosout on,
+        // like rclpy.
+        let node = context
+            .new_node(
+                node_name,
+                NodeOptions::new()
+                    .enable_rosout(true)
+                    .start_parameter_services(false),
+            )
+            .map_err(|e| anyhow!("cannot create node /{base_name}: {e:?}"))?;
+        let poll = mio1::Poll::new().context("mio poll")?;
+        let mut status = context.domain_participant().status_listener();
+        poll.registry()
+            .register(
+                status.as_status_source_mio1(),
+                STATUS_TOKEN,
+                mio1::Interest::READABLE,
+            )
+            .context("register the participant status listener")?;
+        let own_prefix = prefix_of(&context.domain_participant().guid());
+        Ok(Shell {
+            context,
+            node,
+            poll,
+            events: mio1::Events::with_capacity(256),
+            status,
+            next_token: 1,
+            own_prefix,
+            lost: Vec::new(),
+            gone: HashSet::new(),
+        })
+    }
+
+    /// Domain id in use.
+    pub fn domain_id(&self) -> u16 {
+        self.context.domain_id()
+    }
+
+    /// Our own participant's GUID prefix.
+    pub fn own_prefix(&self) -> GuidPrefix {
+        self.own_prefix
+    }
+
+    fn topic<M: RosMessage>(
+        &mut self,
+        ros_topic: &str,
+        qos: &QosProfile,
+    ) -> Result<rustdds::Topic> {
+        let name =
+            Name::parse(ros_topic).map_err(|e| anyhow!("bad topic name {ros_topic:?}: {e:?}"))?;
+        self.node
+            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
+            .map_err(|e| anyhow!("cannot create topic {ros_topic}: {e:?}"))
+    }
+
+    /// A publisher on an absolute ROS topic name.
+    pub fn publisher<M: RosMessage>(&mut self, ros_topic: &str, qos: QosProfile) -> Result<Pub<M>> {
+        let topic = self.topic::<M>(ros_topic, &qos)?;
+        let inner = self
+            .node
+            .create_publisher::<M>(&topic, Some(qos))
+            .map_err(|e| anyhow!("cannot create publisher on {ros_topic}: {e:?}"))?;
+        Ok(Pub {
+            inner,
+            topic: ros_topic.to_string(),
+        })
+    }
+
+    /// A subscription on an absolute ROS topic name, woken by [`Shell::wait`].
+    pub fn subscription<M: RosMessage>(
+        &mut self,
+        ros_topic: &str,
+        qos: QosProfile,
+    ) -> Result<Sub<M>> {
+        let topic = self.topic::<M>(ros_topic, &qos)?;
+        let mut inner = self
+            .node
+            .create_subscription::<M>(&topic, Some(qos))
+            .map_err(|e| anyhow!("cannot create subscription on {ros_topic}: {e:?}"))?;
+        let token = mio1::Token(self.next_token);
+        self.next_token += 1;
+        self.poll
+            .registry()
+            .register(&mut inner, token, mio1::Interest::READABLE)
+            .with_context(|| format!("register subscription {ros_topic}"))?;
+        Ok(Sub {
+            inner,
+            topic: ros_topic.to_string(),
+        })
+    }
+
+    /// Blocks until some subscription may have data, the participant reported a status
+    /// change, a signal arrived, or `timeout` passed. Returns whether anything woke it.
+    pub fn wait(&mut self, timeout: Duration) -> Result<bool> {
+        match self.poll.poll(&mut self.events, Some(timeout)) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Ok(true),
+            Err(e) => return Err(anyhow!("poll failed: {e}")),
+        }
+        let woke = !self.events.is_empty();
+        self.drain_status();
+        Ok(woke)
+    }
+
+    /// Waits until `deadline` (or a wake-up), like [`Shell::wait`].
+    pub fn wait_until(&mut self, deadline: Instant) -> Result<bool> {
+        let now = Instant::now();
+        let timeout = deadline.saturating_duration_since(now);
+        self.wait(timeout)
+    }
+
+    fn drain_status(&mut self) {
+        while let Some(ev) = self.status.try_recv_status() {
+            if let DomainParticipantStatusEvent::ParticipantLost { id, reason } = ev {
+                let mut p = [0u8; 12];
+                p.copy_from_slice(id.as_ref());
+                let id = p;
+                if id != self.own_prefix && self.gone.insert(id) {
+                    let reason = match reason {
+                        LostReason::Disposed => "disposed".to_string(),
+                        LostReason::Timeout { lease, elapsed } => format!(
+                            "lease expired ({:.1} s without contact, lease {:.1} s)",
+                            elapsed.to_std().as_secs_f64(),
+                            lease.to_std().as_secs_f64()
+                        ),
+                    };
+                    self.lost.push(Lost {
+                        participant: id,
+                        reason,
+                    });
+                }
+            }
+        }
+    }
+
+    /// Remote participants lost since the last call.
+    pub fn lost_participants(&mut self) -> Vec<Lost> {
+        self.drain_status();
+        std::mem::take(&mut self.lost)
+    }
+
+    /// A participant that has been reported lost (it never counts in [`Shell::discovery`]).
+    pub fn is_gone(&self, p: &GuidPrefix) -> bool {
+        self.gone.contains(p)
+    }
+
+    /// Every remote reader and writer the DDS discovery database holds now, by topic.
+    pub fn discovery(&self) -> Discovery {
+        let dp = self.context.domain_participant();
+        let mut d = Discovery::default();
+        for w in dp.discovered_writers() {
+            let guid = w.writer_proxy.remote_writer_guid;
+            let p = prefix_of(&guid);
+            if p == self.own_prefix || self.gone.contains(&p) {
+                continue;
+            }
+            d.writers
+                .entry(w.publication_topic_data.topic_name.clone())
+                .or_default()
+                .push(guid);
+        }
+        for r in dp.discovered_readers() {
+            let guid = r.reader_proxy.remote_reader_guid;
+            let p = prefix_of(&guid);
+            if p == self.own_prefix || self.gone.contains(&p) {
+                continue;
+            }
+            d.readers
+                .entry(r.subscription_topic_data.topic_name().clone())
+                .or_default()
+                .push(guid);
+        }
+        d
+    }
+}
+
+/// Simulation time of control ticks, exact in integer nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickClock {
+    /// Control period [ns].
+    pub period_ns: u64,
+}
+
+impl TickClock {
+    /// The clock of a control period in seconds; it must be a whole number of nanoseconds,
+    /// so that a stamp maps back to its tick exactly.
+    pub fn new(control_period_s: f64) -> Result<TickClock> {
+        let ns = control_period_s * 1e9;
+        let rounded = ns.round();
+        if !(rounded >= 1.0) || (ns - rounded).abs() > 1e-3 {
+            bail!("control period {control_period_s} s is not a whole number of nanoseconds");
+        }
+        Ok(TickClock {
+            period_ns: rounded as u64,
+        })
+    }
+    /// The stamp of tick `k`: `k * period`.
+    pub fn stamp(&self, tick: u64) -> formation_msgs::builtin_interfaces::Time {
+        formation_msgs::builtin_interfaces::Time::from_nanos(tick * self.period_ns)
+    }
+    /// The tick of a stamp made by [`TickClock::stamp`]; `None` if it falls between ticks.
+    pub fn tick_of(&self, t: formation_msgs::builtin_interfaces::Time) -> Option<u64> {
+        let ns = t.to_nanos()?;
+        (ns % self.period_ns == 0).then_some(ns / self.period_ns)
+    }
+}
+
+/// A header stamped with simulation time in frame `frame`.
+pub fn header(
+    stamp: formation_msgs::builtin_interfaces::Time,
+    frame: &str,
+) -> formation_msgs::std_msgs::Header {
+    formation_msgs::std_msgs::Header {
+        stamp,
+        frame_id: frame.to_string(),
+    }
+}
+
+/// The unit quaternion `qx(phi) * qy(theta) * qz(psi)` of `R = Rx(phi) Ry(theta) Rz(psi)`,
+/// as `geometry_msgs/Quaternion`.
+pub fn quaternion_from_euler(
+    phi: f64,
+    theta: f64,
+    psi: f64,
+) -> formation_msgs::geometry_msgs::Quaternion {
+    let (sx, cx) = (phi / 2.0).sin_cos();
+    let (sy, cy) = (theta / 2.0).sin_cos();
+    let (sz, cz) = (psi / 2.0).sin_cos();
+    // qx * qy = (cx cy, sx cy, cx sy, sx sy) as (w, x, y, z)
+    let (w1, x1, y1, z1) = (cx * cy, sx * cy, cx * sy, sx * sy);
+    // (qx qy) * qz, qz = (cz, 0, 0, sz)
+    formation_msgs::geometry_msgs::Quaternion {
+        w: w1 * cz - z1 * sz,
+        x: x1 * cz + y1 * sz,
+        y: y1 * cz - x1 * sz,
+        z: z1 * cz + w1 * sz,
+    }
+}
+
+/// `R = Rx(phi) Ry(theta) Rz(psi)` as rows.
+pub fn rotation_from_euler(phi: f64, theta: f64, psi: f64) -> [[f64; 3]; 3] {
+    let (sx, cx) = phi.sin_cos();
+    let (sy, cy) = theta.sin_cos();
+    let (sz, cz) = psi.sin_cos();
+    [
+        [cy * cz, -cy * sz, sy],
+        [cx * sz + sx * sy * cz, cx * cz - sx * sy * sz, -sx * cy],
+        [sx * sz - cx * sy * cz, sx * cz + cx * sy * sz, cx * cy],
+    ]
+}
+
+/// `nav_msgs/Odometry` of a rigid body: pose in frame `world`, twist in the body frame
+/// `child` (the ROS convention: `R^T pdot`, `R^T omega`).
+pub fn odometry(
+    stamp: formation_msgs::builtin_interfaces::Time,
+    child: &str,
+    x: &[f64; 6],
+    v: &[f64; 6],
+) -> formation_msgs::nav_msgs::Odometry {
+    use formation_msgs::geometry_msgs::{
+        Point, Pose, PoseWithCovariance, Twist, TwistWithCovariance, Vector3,
+    };
+    let r = rotation_from_euler(x[3], x[4], x[5]);
+    let rt = |a: &[f64]| Vector3 {
+        x: r[0][0] * a[0] + r[1][0] * a[1] + r[2][0] * a[2],
+        y: r[0][1] * a[0] + r[1][1] * a[1] + r[2][1] * a[2],
+        z: r[0][2] * a[0] + r[1][2] * a[1] + r[2][2] * a[2],
+    };
+    formation_msgs::nav_msgs::Odometry {
+        header: header(stamp, "world"),
+        child_frame_id: child.to_string(),
+        pose: PoseWithCovariance {
+            pose: Pose {
+                position: Point {
+                    x: x[0],
+                    y: x[1],
+                    z: x[2],
+                },
+                orientation: quaternion_from_euler(x[3], x[4], x[5]),
+            },
+            covariance: [0.0; 36],
+        },
+        twist: TwistWithCovariance {
+            twist: Twist {
+                linear: rt(&v[0..3]),
+                angular: rt(&v[3..6]),
+            },
+            covariance: [0.0; 36],
+        },
+    }
+}
+
+/// Sets up logging for a node: `RUST_LOG` if set, else our own crates at `info` and the DDS
+/// stack at `error` (ros2-client warns about an unset `ROS_DISTRO` in every process).
+pub fn init_logging() {
+    let _ = env_logger_lite::init();
+}
+
+mod env_logger_lite {
+    //! A minimal `log` backend writing `[elapsed level target] message` to stderr, with
+    //! `RUST_LOG`-style `target=level` filters.
+    use log::{Level, LevelFilter, Log, Metadata, Record};
+    use std::io::Write;
+    use std::sync::OnceLock;
+    use std::time::Instant;
+
+    struct Logger {
+        start: Instant,
+        rules: Vec<(String, LevelFilter)>,
+        default: LevelFilter,
+    }
+
+    impl Logger {
+        fn level_for(&self, target: &str) -> LevelFilter {
+            self.rules
+                .iter()
+                .filter(|(t, _)| target.starts_with(t.as_str()))
+                .max_by_key(|(t, _)| t.len())
+                .map(|(_, l)| *l)
+                .unwrap_or(self.default)
+        }
+    }
+
+    impl Log for Logger {
+        fn enabled(&self, m: &Metadata) -> bool {
+            m.level() <= self.level_for(m.target())
+        }
+        fn log(&self, r: &Record) {
+            if !self.enabled(r.metadata()) {
+                return;
+            }
+            let t = self.start.elapsed().as_secs_f64();
+            let lvl = match r.level() {
+                Level::Error => "ERROR",
+                Level::Warn => "WARN ",
+                Level::Info => "INFO ",
+                Level::Debug => "DEBUG",
+                Level::Trace => "TRACE",
+            };
+            let _ = writeln!(
+                std::io::stderr(),
+                "[{t:9.3} {lvl} {}] {}",
+                r.target(),
+                r.args()
+            );
+        }
+        fn flush(&self) {}
+    }
+
+    static LOGGER: OnceLock<Logger> = OnceLock::new();
+
+    pub fn init() -> Result<(), log::SetLoggerError> {
+        let spec = std::env::var("RUST_LOG")
+            .unwrap_or_else(|_| "info,rustdds=error,ros2_client=error".to_string());
+        let mut default = LevelFilter::Info;
+        let mut rules = Vec::new();
+        for part in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            match part.split_once('=') {
+                Some((t, l)) => rules.push((t.to_string(), l.parse().unwrap_or(LevelFilter::Info))),
+                None => default = part.parse().unwrap_or(LevelFilter::Info),
+            }
+        }
+        let max = rules
+            .iter()
+            .map(|(_, l)| *l)
+            .chain([default])
+            .max()
+            .unwrap_or(LevelFilter::Info);
+        let logger = LOGGER.get_or_init(|| Logger {
+            start: Instant::now(),
+            rules,
+            default,
+        });
+        log::set_logger(logger)?;
+        log::set_max_level(max);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_clock_is_exact() {
+        let c = TickClock::new(0.01).unwrap();
+        assert_eq!(c.period_ns, 10_000_000);
+        for k in [0u64, 1, 99, 100, 2999, 3000, 1_000_000] {
+            assert_eq!(c.tick_of(c.stamp(k)), Some(k));
+        }
+        assert!(TickClock::new(1e-10).is_err());
+        assert!(TickClock::new(0.0).is_err());
+        assert_eq!(
+            c.tick_of(formation_msgs::builtin_interfaces::Time { sec: 0, nanosec: 5 }),
+            None
+        );
+    }
+
+    #[test]
+    fn quaternion_matches_rotation() {
+        let (phi, theta, psi) = (0.3, -0.7, 2.1);
+        let q = quaternion_from_euler(phi, theta, psi);
+        let (w, x, y, z) = (q.w, q.x, q.y, q.z);
+        let from_q = [
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - w * z),
+                2.0 * (x * z + w * y),
+            ],
+            [
+                2.0 * (x * y + w * z),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - w * x),
+            ],
+            [
+                2.0 * (x * z - w * y),
+                2.0 * (y * z + w * x),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
+        ];
+        let r = rotation_from_euler(phi, theta, psi);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((r[i][j] - from_q[i][j]).abs() < 1e-12, "{i}{j}");
+            }
+        }
+        assert!((w * w + x * x + y * y + z * z - 1.0).abs() < 1e-12);
+    }
+}
