@@ -147,7 +147,8 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
             t: sing.t,
         },
     };
-    let all_specs_held = formation_held && Spec::ALL.iter().all(|k| mon.held(*k));
+    let all_safe = Spec::ALL.iter().all(|k| mon.held(*k));
+    let all_specs_held = formation_held && all_safe;
     let agents: Vec<AgentSummary> = s
         .agents
         .iter()
@@ -162,37 +163,7 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
         })
         .collect();
     let max_final_speed = agents.iter().map(|a| a.final_speed).fold(0.0, f64::max);
-    let convergence = if formation_held {
-        Convergence {
-            converged: true,
-            status: "converged".into(),
-            message: format!("every edge error below {:e}", s.tolerance),
-            max_final_speed,
-        }
-    } else if max_final_speed < STALL_SPEED {
-        Convergence {
-            converged: false,
-            status: "stalled".into(),
-            message: format!(
-                "STALLED: the bodies are at rest (max speed {max_final_speed:.2e}) with an edge error \
-                 of {max_final_error:.3e} > {:e}: a local minimum of the potential (or an \
-                 infeasible formation)",
-                s.tolerance
-            ),
-            max_final_speed,
-        }
-    } else {
-        Convergence {
-            converged: false,
-            status: "not_settled".into(),
-            message: format!(
-                "NOT CONVERGED by t = {} s: max edge error {max_final_error:.3e} > {:e}, still \
-                 moving (max speed {max_final_speed:.2e}); a longer t_final may converge",
-                s.t_final, s.tolerance
-            ),
-            max_final_speed,
-        }
-    };
+    let convergence = convergence(w, formation_held, max_final_error, max_final_speed, all_safe);
     Summary {
         scenario: s.name.clone(),
         mode: meta.mode,
@@ -226,6 +197,67 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
             })
             .collect(),
         convergence,
+    }
+}
+
+/// Over the last fifth of the run the largest edge error must fall by at least this factor,
+/// else an unconverged run counts as stalled.
+pub const STALL_PROGRESS: f64 = 0.95;
+
+/// Classifies an unconverged run: a stall (at rest, or the error no longer decreasing: a local
+/// minimum of the potential or an infeasible formation) or simply not settled yet.
+fn convergence(
+    w: &World,
+    formation_held: bool,
+    max_final_error: f64,
+    max_final_speed: f64,
+    all_safe: bool,
+) -> Convergence {
+    let tol = w.scenario().tolerance;
+    let t_final = w.scenario().t_final;
+    let make = |converged: bool, status: &str, message: String| Convergence {
+        converged,
+        status: status.into(),
+        message,
+        max_final_speed,
+    };
+    if formation_held {
+        return make(true, "converged", format!("every edge error below {tol:e}"));
+    }
+    let after = if all_safe {
+        String::new()
+    } else {
+        " after a safety spec was violated".to_string()
+    };
+    let h = w.error_history();
+    let earlier = h.get(h.len() - h.len() / 5 - 1).copied().unwrap_or(f64::NAN);
+    let stalled_by_progress = max_final_error > STALL_PROGRESS * earlier;
+    if max_final_speed < STALL_SPEED || stalled_by_progress {
+        let why = if max_final_speed < STALL_SPEED {
+            format!("the bodies are at rest (max speed {max_final_speed:.2e})")
+        } else {
+            format!(
+                "the largest edge error went only from {earlier:.3e} to {max_final_error:.3e} over \
+                 the last fifth of the run"
+            )
+        };
+        make(
+            false,
+            "stalled",
+            format!(
+                "STALLED{after}: {why}, edge error {max_final_error:.3e} > {tol:e}: a local \
+                 minimum of the potential, or an infeasible formation"
+            ),
+        )
+    } else {
+        make(
+            false,
+            "not_settled",
+            format!(
+                "NOT CONVERGED by t = {t_final} s{after}: max edge error {max_final_error:.3e} > \
+                 {tol:e} and still decreasing (from {earlier:.3e}); a longer t_final may converge"
+            ),
+        )
     }
 }
 

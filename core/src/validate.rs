@@ -180,10 +180,11 @@ pub fn components(s: &Scenario) -> Vec<Vec<AgentId>> {
         .collect()
 }
 
-/// Fundamental cycles of the formation graph (one per edge outside a breadth-first spanning
-/// forest) whose residual, the sum of `x_des` around the cycle, has a component larger than
+/// Fundamental cycles of the formation graph whose residual, the sum of `x_des` around the cycle, has a component larger than
 /// `tol` in absolute value (or not finite). Empty when the desired displacements are
-/// consistent, i.e. when some configuration makes every `gamma_i` zero. Two edges between the
+/// consistent, i.e. when some configuration makes every `gamma_i` zero. The spanning forest
+/// takes the edges in `Scenario::edges` order: each edge that joins two agents already
+/// connected by earlier edges closes one fundamental cycle. Two edges between the
 /// same pair form a cycle of two agents. Edges that name an unknown agent or join an agent to
 /// itself are ignored.
 pub fn inconsistent_cycles(s: &Scenario, tol: f64) -> Vec<Cycle> {
@@ -217,6 +218,8 @@ struct Graph {
     agent: Vec<usize>,
     /// For each node: (neighbour node, edge index, desired x_self - x_neighbour).
     adj: Vec<Vec<(usize, usize, Vector6<f64>)>>,
+    /// (node i, node j, edge index) in edge order.
+    edge_list: Vec<(usize, usize, usize)>,
 }
 
 impl Graph {
@@ -235,7 +238,10 @@ impl Graph {
             }
         }
         let mut adj = vec![Vec::new(); ids.len()];
-        for &k in edges {
+        let mut edge_list = Vec::new();
+        let mut edges = edges.to_vec();
+        edges.sort_unstable();
+        for &k in &edges {
             let e = &s.edges[k];
             let (Some(&a), Some(&b)) = (node_of.get(&e.i), node_of.get(&e.j)) else {
                 continue;
@@ -245,8 +251,14 @@ impl Graph {
             }
             adj[a].push((b, k, e.x_des));
             adj[b].push((a, k, -e.x_des));
+            edge_list.push((a, b, k));
         }
-        Graph { ids, agent, adj }
+        Graph {
+            ids,
+            agent,
+            adj,
+            edge_list,
+        }
     }
 }
 
@@ -263,6 +275,8 @@ struct Forest {
 }
 
 impl Graph {
+    /// Tree edges are taken in file order (an edge joining two nodes already connected
+    /// closes a cycle), then each tree is rooted at its smallest id and walked breadth first.
     fn spanning_forest(&self) -> Forest {
         let n = self.ids.len();
         let mut f = Forest {
@@ -273,8 +287,25 @@ impl Graph {
             rel: vec![Vector6::zeros(); n],
             non_tree: Vec::new(),
         };
-        let mut parent_edge: Vec<Option<usize>> = vec![None; n];
-        let mut seen_non_tree: HashSet<usize> = HashSet::new();
+        // Union-find in edge order.
+        let mut up: Vec<usize> = (0..n).collect();
+        fn find(up: &mut [usize], mut x: usize) -> usize {
+            while up[x] != x {
+                up[x] = up[up[x]];
+                x = up[x];
+            }
+            x
+        }
+        let mut tree: HashSet<usize> = HashSet::new();
+        for &(a, b, k) in &self.edge_list {
+            let (ra, rb) = (find(&mut up, a), find(&mut up, b));
+            if ra == rb {
+                f.non_tree.push(k);
+            } else {
+                up[ra] = rb;
+                tree.insert(k);
+            }
+        }
         for root in 0..n {
             if f.component_of[root] != usize::MAX {
                 continue;
@@ -285,26 +316,19 @@ impl Graph {
             let mut queue = VecDeque::from([root]);
             while let Some(u) = queue.pop_front() {
                 for &(w, k, d) in &self.adj[u] {
-                    if parent_edge[u] == Some(k) {
-                        continue;
-                    }
-                    if f.component_of[w] == usize::MAX {
+                    if tree.contains(&k) && f.component_of[w] == usize::MAX {
                         f.component_of[w] = c;
                         f.parent[w] = Some(u);
-                        parent_edge[w] = Some(k);
                         f.depth[w] = f.depth[u] + 1;
                         // d = x_u - x_w desired, so x_w = x_u - d.
                         f.rel[w] = f.rel[u] - d;
                         members.push(w);
                         queue.push_back(w);
-                    } else if seen_non_tree.insert(k) {
-                        f.non_tree.push(k);
                     }
                 }
             }
             f.components.push(members);
         }
-        f.non_tree.sort_unstable();
         f
     }
 }
@@ -1518,14 +1542,13 @@ edges:
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].agents, vec![1, 2]);
         assert!((c[0].residual[2] + 0.5).abs() < 1e-12, "{}", c[0].residual);
-        // And a longer cycle closed at the root: 1-2-3 plus 1-3.
+        // A longer cycle, closed by the last edge: 1-2-3 plus 1-3.
         let text = format!("{BASE}  - {{i: 1, j: 3, p_des: [-3, -4, -2], q_des: [0, 0, 0]}}\n");
         let (s, r) = load(&text, "t").unwrap();
         let c = inconsistent_cycles(&s, 1e-9);
         assert_eq!(c.len(), 1, "{c:?}");
-        assert_eq!(c[0].agents.len(), 3);
-        assert_eq!(c[0].agents[0], 1);
-        // x13 - (x12 + x23) in roll: 0 - (-pi/4 - pi/12) = pi/3 (direction 1->3->2->1).
+        assert_eq!(c[0].agents, vec![1, 3, 2]);
+        // Along 1->3->2->1: x13 + x32 + x21 = 0 + pi/12 + pi/4 = pi/3 in roll, pi/4 in yaw.
         assert!(
             has(
                 &r,
@@ -1535,6 +1558,8 @@ edges:
             ),
             "{r}"
         );
+        // (The extra edge 1-3 is also too long for d = 5 m; those are its other two errors.)
+        assert_eq!(r.errors().count(), 3, "{r}");
     }
 
     #[test]

@@ -42,6 +42,8 @@ pub struct World {
     edge_last_above: Vec<Option<f64>>,
     recording: bool,
     rows: Vec<Vec<f64>>,
+    /// Largest edge error at every tick (cheap; kept even without recording, for stall detection).
+    error_history: Vec<f64>,
 }
 
 /// Number of recorded values per agent in a trajectory row: x(6) v(6) gamma beta u(6).
@@ -75,6 +77,7 @@ impl World {
             margins,
             recording: true,
             rows: Vec::new(),
+            error_history: Vec::new(),
         }
     }
 
@@ -214,11 +217,14 @@ impl World {
                 }
             }
         }
+        let mut max_err: f64 = 0.0;
         for (e, err) in self.edge_errors().into_iter().enumerate() {
             if !(err < s.tolerance) {
                 self.edge_last_above[e] = Some(t);
             }
+            max_err = if err.is_nan() { f64::NAN } else { max_err.max(err) };
         }
+        self.error_history.push(max_err);
         if self.recording {
             let m = &self.margins;
             row.extend([
@@ -245,6 +251,11 @@ impl World {
                 Some(t) => Some(t + dt),
             })
             .collect()
+    }
+
+    /// The largest edge error at every tick so far.
+    pub fn error_history(&self) -> &[f64] {
+        &self.error_history
     }
 
     /// The run summary (DESIGN.md section 4).

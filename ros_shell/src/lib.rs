@@ -31,6 +31,8 @@ use std::time::{Duration, Instant};
 
 pub use ros2_client;
 
+pub mod node;
+
 pub mod qos {
     //! The QoS profiles of every topic. See `docs/distributed.md` ("QoS").
     use ros2_client::qos::{Durability, History, Liveliness, Reliability, WhenFull};

@@ -1,0 +1,107 @@
+//! The shipped scenarios, run in-process: every one holds all six specs and converges, the
+//! crossing really crosses and needs its barriers, the printed paper example stalls.
+
+use formation_core::summary::{RunMeta, Summary};
+use formation_core::{sim, validate, Scenario, World};
+
+fn load(name: &str) -> Scenario {
+    let path = format!("{}/../config/{name}.yaml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("shipped scenario readable");
+    let (s, report) = validate::load(&text, &path).expect("shipped scenario parses");
+    if name != "paper_as_printed" {
+        assert!(report.is_ok(), "{path}:\n{report}");
+    }
+    s
+}
+
+fn run(s: &Scenario) -> (World, Summary) {
+    let w = sim::run(s, |_| {});
+    let summary = w.summary(RunMeta {
+        mode: "in_process".into(),
+        clock: "lockstep".into(),
+        wall_s: 0.0,
+        processes: 1,
+    });
+    (w, summary)
+}
+
+fn assert_all_held(name: &str) -> (World, Summary) {
+    let (w, sum) = run(&load(name));
+    assert!(sum.all_specs_held, "{name}:\n{}", sum.table());
+    assert!(sum.convergence.converged, "{name}: {}", sum.convergence.message);
+    for e in &sum.edges {
+        assert!(e.final_error < 1e-3, "{name}: edge {}-{} error {}", e.i, e.j, e.final_error);
+    }
+    for m in [
+        &sum.specs.agent_collision,
+        &sum.specs.workspace_boundary,
+        &sum.specs.connectivity,
+    ] {
+        assert!(m.held && m.min_margin.unwrap() > 0.0, "{name}: {m:?}");
+    }
+    assert!(sum.specs.singularity.max_abs_theta < std::f64::consts::FRAC_PI_2);
+    (w, sum)
+}
+
+#[test]
+fn paper_holds_all_specs_and_converges_below_1e_3() {
+    let (w, sum) = assert_all_held("paper");
+    assert_eq!(w.tick(), 3000);
+    assert_eq!(sum.t_final, 30.0);
+    // the same numbers the reference implementation reports, to within its rounding
+    let slowest = sum.edges.iter().filter_map(|e| e.settling_time).fold(0.0, f64::max);
+    assert!(slowest > 8.0 && slowest < 12.0, "slowest edge settles at {slowest} s");
+    assert!(sum.specs.obstacle_collision.min_margin.unwrap() > 0.3);
+}
+
+#[test]
+fn ring8_holds_all_specs_and_converges() {
+    let (_, sum) = assert_all_held("ring8");
+    assert_eq!(sum.agents.len(), 8);
+    assert!(sum.specs.obstacle_collision.held);
+}
+
+#[test]
+fn heterogeneous_holds_all_specs_and_converges() {
+    assert_all_held("heterogeneous");
+}
+
+/// The agents of the crossing scenario really exchange sides, and without the inter-agent
+/// barriers the same run collides: the barrier is what keeps them apart.
+#[test]
+fn crossing_agents_exchange_sides_and_need_the_barrier() {
+    let s = load("crossing");
+    let (w, _) = assert_all_held("crossing");
+    let p = |k: usize| w.states()[k].position();
+    let (p1, p2, p3, p4) = (p(0), p(1), p(2), p(3));
+    assert!(s.agents[0].p0.x < s.agents[1].p0.x && p1.x > p2.x + 2.0, "1 and 2 swapped along x");
+    assert!(s.agents[2].p0.y > s.agents[3].p0.y && p3.y < p4.y - 2.0, "3 and 4 swapped along y");
+
+    let mut ablated = s.clone();
+    ablated.barriers.agent = false;
+    let (_, sum) = run(&ablated);
+    assert!(!sum.specs.agent_collision.held, "without barriers they must collide");
+    assert!(sum.specs.agent_collision.min_margin.unwrap() < 0.0);
+    assert!(sum.violations.iter().any(|v| v.spec == "agent_collision"));
+}
+
+/// The example as printed is infeasible: gamma stalls on agents 2-4 and the run says so.
+#[test]
+fn paper_as_printed_stalls_and_is_reported() {
+    let (_, sum) = run(&load("paper_as_printed"));
+    assert!(!sum.all_specs_held && !sum.specs.formation.held);
+    assert_eq!(sum.convergence.status, "stalled", "{}", sum.convergence.message);
+    for a in sum.agents.iter().filter(|a| a.id != 1) {
+        assert!(a.final_gamma > 0.05 && a.final_gamma < 0.3, "agent {} gamma {}", a.id, a.final_gamma);
+    }
+}
+
+/// Fixed inputs, fixed order of summation: two runs are bit-identical.
+#[test]
+fn in_process_runs_are_deterministic() {
+    let s = load("paper");
+    let a = sim::run(&s, |_| {}).trajectory_csv();
+    let b = sim::run(&s, |_| {}).trajectory_csv();
+    assert_eq!(a, b);
+    assert_eq!(a.lines().count(), 3002, "header + 3000 ticks + final state");
+}
