@@ -1,6 +1,7 @@
 //! `formation`: the front door. `check` validates a scenario, `simulate` runs it in-process,
 //! `launch` runs it as N + 1 ROS 2 processes.
 
+mod bench;
 mod launch;
 
 use anyhow::{Context, Result};
@@ -30,6 +31,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run a scenario as one world process and one process per agent over ROS 2 / DDS.
     Launch(launch::LaunchArgs),
+    /// Measure in-process ticks per second (paper scenario and random lattices of N agents).
+    Bench(bench::BenchArgs),
 }
 
 #[derive(Args)]
@@ -58,6 +61,7 @@ fn main() -> ExitCode {
         Command::Check { scenario } => check(&scenario),
         Command::Simulate(a) => simulate(a),
         Command::Launch(a) => launch::run(a),
+        Command::Bench(a) => bench::run(a),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),

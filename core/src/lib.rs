@@ -13,6 +13,7 @@
 
 pub mod control;
 pub mod dynamics;
+pub mod generate;
 pub mod geometry;
 pub mod monitor;
 pub mod potential;

@@ -407,6 +407,68 @@ impl Scenario {
     }
 }
 
+impl Scenario {
+    /// The file form of this scenario (every per-agent value written out), e.g. to save a
+    /// generated scenario as YAML or to validate it.
+    pub fn to_file(&self) -> ScenarioFile {
+        let arr = |v: &Vector3<f64>| [v[0], v[1], v[2]];
+        let ang = |v: &Vector3<f64>| [Angle(v[0]), Angle(v[1]), Angle(v[2])];
+        ScenarioFile {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            workspace: WorkspaceFile {
+                radius: self.workspace_radius,
+            },
+            obstacles: self
+                .obstacles
+                .iter()
+                .map(|o| ObstacleFile {
+                    center: arr(&o.center),
+                    radius: o.radius,
+                })
+                .collect(),
+            agent_defaults: AgentDefaultsFile::default(),
+            agents: self
+                .agents
+                .iter()
+                .map(|a| AgentFile {
+                    id: a.id,
+                    position: arr(&a.p0),
+                    orientation: ang(&a.q0),
+                    radius: Some(a.radius),
+                    sensing_radius: Some(a.sensing_radius),
+                    mass: Some(a.mass),
+                    inertia: Some(arr(&a.inertia)),
+                    k: Some(a.k),
+                })
+                .collect(),
+            edges: self
+                .edges
+                .iter()
+                .map(|e| EdgeFile {
+                    i: e.i,
+                    j: e.j,
+                    p_des: [e.x_des[0], e.x_des[1], e.x_des[2]],
+                    q_des: [Angle(e.x_des[3]), Angle(e.x_des[4]), Angle(e.x_des[5])],
+                })
+                .collect(),
+            controller: ControllerFile { kappa: self.kappa },
+            simulation: SimulationFile {
+                t_final: self.t_final,
+                control_period: self.control_period,
+                physics_step: self.physics_step,
+                tolerance: self.tolerance,
+                gravity: self.gravity,
+            },
+        }
+    }
+
+    /// The scenario as YAML text that [`ScenarioFile::from_yaml`] reads back.
+    pub fn to_yaml(&self) -> String {
+        serde_yaml_ng::to_string(&self.to_file()).unwrap_or_default()
+    }
+}
+
 impl fmt::Display for Scenario {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(

@@ -194,7 +194,7 @@ pub fn inconsistent_cycles(s: &Scenario, tol: f64) -> Vec<Cycle> {
     forest
         .cycles(&g, s)
         .into_iter()
-        .filter(|(_, c)| c.residual.iter().any(|r| !(r.abs() <= tol)))
+        .filter(|(_, c)| c.residual.iter().any(|r| r.abs() > tol || !r.is_finite()))
         .map(|(_, c)| c)
         .collect()
 }

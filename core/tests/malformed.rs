@@ -521,9 +521,6 @@ proptest! {
     #[test]
     fn load_never_panics_on_random_values(text in random_scenario()) {
         exercise(&text);
-        if std::env::var("STATS").is_ok() {
-            match load(&text, "r") { Ok((_, r)) => eprintln!("STAT ok {}", r.findings.len()), Err(_) => eprintln!("STAT err") }
-        }
     }
 
     #[test]

@@ -1,1 +1,544 @@
-fn main() {}
+//! `world_node` (ROS 2 node `/world`): owns the rigid bodies of every agent.
+//!
+//! Per control tick k it publishes every agent's exact state (`/agent_<i>/state`,
+//! `formation_msgs/AgentState`), its odometry for tools (`/agent_<i>/odom`, `nav_msgs/Odometry`)
+//! and `/clock` (`rosgraph_msgs/Clock`), receives every u_i (`/agent_<i>/wrench`,
+//! `geometry_msgs/WrenchStamped` stamped with the tick's time), integrates one control period
+//! with the spec monitor, and at the end writes `summary.json`, `summary.txt` and
+//! `trajectory.csv` into `--out`.
+//!
+//! Clock modes: `lockstep` steps only when every u_i of tick k has arrived; `realtime` steps on
+//! the wall clock, holding the last u_i of each agent. The protocol is in docs/distributed.md.
+//!
+//! Progress goes to stderr as `PROGRESS tick ticks t max_edge_error` lines (the launcher reads
+//! them) besides the log.
+
+use anyhow::{anyhow, Context as _, Result};
+use clap::Parser;
+use formation_core::summary::RunMeta;
+use formation_core::{AgentId, Scenario, World};
+use formation_msgs::formation_msgs::{AgentState as StateMsg, NodeStatus};
+use formation_msgs::geometry_msgs::WrenchStamped;
+use formation_msgs::nav_msgs::Odometry;
+use formation_msgs::rosgraph_msgs::Clock;
+use log::{error, info, warn};
+use nalgebra::Vector6;
+use ros_shell::names::{self, agent_topic};
+use ros_shell::node::{self as nd, exit, ClockMode};
+use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(name = "world_node", about = "The world of the distributed formation run (ROS 2 node /world)")]
+struct Args {
+    /// Scenario file (YAML).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Output folder for summary.json, summary.txt and trajectory.csv (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// lockstep | realtime
+    #[arg(long, default_value = "lockstep")]
+    clock: ClockMode,
+    /// DDS domain (default: ROS_DOMAIN_ID, else 0).
+    #[arg(long)]
+    domain: Option<u16>,
+    /// Seconds to wait at start-up for every agent to be discovered and READY.
+    #[arg(long, default_value = "60", value_parser = nd::seconds)]
+    startup_timeout: Duration,
+    /// Seconds without the awaited u_i (lockstep) or without any new u_i from an agent
+    /// (realtime) before that agent counts as lost.
+    #[arg(long, default_value = "10", value_parser = nd::seconds)]
+    tick_timeout: Duration,
+    /// Run a scenario that fails validation.
+    #[arg(long)]
+    allow_infeasible: bool,
+}
+
+fn main() {
+    ros_shell::init_logging();
+    ros_shell::install_signal_handlers();
+    let args = Args::parse();
+    let code = match run(&args) {
+        Ok(code) => code,
+        Err(e) => {
+            error!("{e:#}");
+            if e.downcast_ref::<BadInput>().is_some() {
+                exit::BAD_INPUT
+            } else {
+                exit::RUN_FAILED
+            }
+        }
+    };
+    std::process::exit(code);
+}
+
+#[derive(Debug)]
+struct BadInput(String);
+impl std::fmt::Display for BadInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for BadInput {}
+
+/// Why the run stopped early.
+enum Abort {
+    Interrupted(i32),
+    Failed(String),
+}
+
+struct WorldNode {
+    s: Scenario,
+    clock: TickClock,
+    mode: ClockMode,
+    ids: Vec<AgentId>,
+    sh: Shell,
+    state_pubs: Vec<Pub<StateMsg>>,
+    odom_pubs: Vec<Pub<Odometry>>,
+    clock_pub: Pub<Clock>,
+    status_pub: Pub<NodeStatus>,
+    wrench_subs: Vec<Sub<WrenchStamped>>,
+    status_subs: Vec<Sub<NodeStatus>>,
+    /// Latest status of each agent.
+    agent_status: Vec<Option<NodeStatus>>,
+    /// Remote participant -> node name, learnt from who writes which topic.
+    participants: HashMap<GuidPrefix, String>,
+}
+
+fn run(args: &Args) -> Result<i32> {
+    let s = nd::load_scenario(&args.scenario, args.allow_infeasible).map_err(|e| BadInput(format!("{e:#}")))?;
+    let clock = TickClock::new(s.control_period).map_err(|e| BadInput(format!("{e:#}")))?;
+    let domain = match args.domain {
+        Some(d) => d,
+        None => ros_shell::domain_id_from_env().map_err(|e| BadInput(format!("{e:#}")))?,
+    };
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    let mut node = WorldNode::new(s, clock, args.clock, domain)?;
+    info!(
+        "/world: scenario {:?}, {} agents, {} ticks of {} s, clock {}, domain {}",
+        node.s.name,
+        node.ids.len(),
+        node.s.ticks(),
+        node.s.control_period,
+        args.clock,
+        domain
+    );
+    let result = node.handshake(args.startup_timeout).and_then(|()| {
+        let mut w = World::new(&node.s);
+        let start = Instant::now();
+        match args.clock {
+            ClockMode::Lockstep => node.lockstep(&mut w, args.tick_timeout, args.startup_timeout)?,
+            ClockMode::Realtime => node.realtime(&mut w, args.tick_timeout, args.startup_timeout)?,
+        }
+        Ok((w, start.elapsed()))
+    });
+    match result {
+        Ok((w, wall)) => {
+            let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
+            let summary = w.summary(RunMeta {
+                mode: "distributed".into(),
+                clock: args.clock.as_str().into(),
+                wall_s: wall.as_secs_f64(),
+                processes: node.ids.len() as u32 + 1,
+            });
+            write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
+            write(&args.out.join("trajectory.csv"), &w.trajectory_csv())?;
+            let table = summary.table();
+            write(&args.out.join("summary.txt"), &table)?;
+            info!(
+                "/world: done: {} ticks in {:.2} s ({:.0} ticks/s, {:.3} ms per tick); all specs held: {}",
+                w.tick(),
+                wall.as_secs_f64(),
+                ticks_per_s,
+                1e3 / ticks_per_s,
+                summary.all_specs_held
+            );
+            println!("{table}");
+            node.finish(w.tick(), NodeStatus::DONE, format!("done; all_specs_held={}", summary.all_specs_held));
+            Ok(exit::OK)
+        }
+        Err(Abort::Interrupted(sig)) => {
+            let msg = format!("/world stopped by signal {sig}");
+            error!("{msg}");
+            node.finish(0, NodeStatus::FAILED, msg);
+            Ok(exit::INTERRUPTED)
+        }
+        Err(Abort::Failed(msg)) => {
+            error!("{msg}");
+            node.finish(0, NodeStatus::FAILED, msg);
+            Ok(exit::RUN_FAILED)
+        }
+    }
+}
+
+fn write(path: &std::path::Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+impl From<anyhow::Error> for Abort {
+    fn from(e: anyhow::Error) -> Self {
+        Abort::Failed(format!("{e:#}"))
+    }
+}
+
+impl WorldNode {
+    fn new(s: Scenario, clock: TickClock, mode: ClockMode, domain: u16) -> Result<WorldNode> {
+        let ids: Vec<AgentId> = s.agents.iter().map(|a| a.id).collect();
+        let mut sh = Shell::new(names::WORLD_NODE, domain)?;
+        let mut state_pubs = Vec::new();
+        let mut odom_pubs = Vec::new();
+        let mut wrench_subs = Vec::new();
+        let mut status_subs = Vec::new();
+        for &id in &ids {
+            state_pubs.push(sh.publisher(&agent_topic(id, names::STATE), qos::control())?);
+            odom_pubs.push(sh.publisher(&agent_topic(id, names::ODOM), qos::tools())?);
+            wrench_subs.push(sh.subscription(&agent_topic(id, names::WRENCH), qos::control())?);
+            status_subs.push(sh.subscription(&agent_topic(id, names::STATUS), qos::control())?);
+        }
+        let clock_pub = sh.publisher(names::CLOCK, qos::tools())?;
+        let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
+        let n = ids.len();
+        Ok(WorldNode {
+            s,
+            clock,
+            mode,
+            ids,
+            sh,
+            state_pubs,
+            odom_pubs,
+            clock_pub,
+            status_pub,
+            wrench_subs,
+            status_subs,
+            agent_status: vec![None; n],
+            participants: HashMap::new(),
+        })
+    }
+
+    fn publish_status(&self, state: u8, tick: u64, message: impl Into<String>) {
+        let m = nd::status_msg(&self.clock, "/world", 0, state, tick, message);
+        if let Err(e) = self.status_pub.publish(m) {
+            warn!("{e:#}");
+        }
+    }
+
+    fn check_stop(&self) -> Result<(), Abort> {
+        if ros_shell::stop_requested() {
+            return Err(Abort::Interrupted(ros_shell::stop_signal()));
+        }
+        Ok(())
+    }
+
+    /// Reads the agents' status topics; an agent that reports FAILED aborts the run.
+    fn poll_agent_status(&mut self) -> Result<(), Abort> {
+        for (i, sub) in self.status_subs.iter().enumerate() {
+            for m in sub.take_all()? {
+                let failed = (m.state == NodeStatus::FAILED).then(|| format!("{} failed: {}", m.node, m.message));
+                self.agent_status[i] = Some(m);
+                if let Some(msg) = failed {
+                    return Err(Abort::Failed(msg));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Learns which remote participant is which agent (from the writers of its wrench topic).
+    fn learn_participants(&mut self) {
+        let d = self.sh.discovery();
+        for &id in &self.ids {
+            for p in d.writer_participants(&agent_topic(id, names::WRENCH)) {
+                self.participants.insert(p, format!("/agent_{id}"));
+            }
+        }
+    }
+
+    /// A remote agent the DDS layer lost aborts the run, naming it.
+    fn check_lost(&mut self, what: &str) -> Result<(), Abort> {
+        for lost in self.sh.lost_participants() {
+            if let Some(name) = self.participants.get(&lost.participant) {
+                return Err(Abort::Failed(format!("{name} left the DDS graph ({}) {what}", lost.reason)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Start-up: wait until every agent is READY (it has discovered every endpoint it needs)
+    /// and this node has discovered every endpoint it needs.
+    fn handshake(&mut self, timeout: Duration) -> Result<(), Abort> {
+        self.publish_status(NodeStatus::STARTING, 0, format!("clock={}", self.mode));
+        let t0 = Instant::now();
+        let mut last_check = Instant::now() - Duration::from_secs(1);
+        let mut last_report = Instant::now();
+        let n = self.ids.len();
+        loop {
+            self.check_stop()?;
+            self.sh.wait(Duration::from_millis(20))?;
+            self.poll_agent_status()?;
+            if last_check.elapsed() < Duration::from_millis(50) {
+                continue;
+            }
+            last_check = Instant::now();
+            let missing = self.handshake_missing(n);
+            if missing.is_empty() {
+                self.learn_participants();
+                info!(
+                    "/world: every agent is READY and discovered after {:.2} s",
+                    t0.elapsed().as_secs_f64()
+                );
+                return Ok(());
+            }
+            if t0.elapsed() > timeout {
+                return Err(Abort::Failed(format!(
+                    "start-up timed out after {:.0} s: {}",
+                    timeout.as_secs_f64(),
+                    missing.join("; ")
+                )));
+            }
+            if last_report.elapsed() > Duration::from_secs(5) {
+                last_report = Instant::now();
+                info!("/world: waiting for: {}", missing.join("; "));
+            }
+        }
+    }
+
+    /// What the handshake still waits for, by name.
+    fn handshake_missing(&self, n: usize) -> Vec<String> {
+        let d = self.sh.discovery();
+        let mut missing = Vec::new();
+        for (i, &id) in self.ids.iter().enumerate() {
+            let name = format!("/agent_{id}");
+            match &self.agent_status[i] {
+                None => missing.push(format!("{name} (never heard from)")),
+                Some(st) if st.state != NodeStatus::READY && st.state != NodeStatus::RUNNING => {
+                    let detail = if st.message.is_empty() { String::new() } else { format!(": {}", st.message) };
+                    missing.push(format!("{name} ({}{detail})", NodeStatus::state_name(st.state)))
+                }
+                _ => {}
+            }
+            let st = agent_topic(id, names::STATE);
+            let c = d.reader_count(&st);
+            if c < n {
+                missing.push(format!("readers of {st}: {c} of {n}"));
+            }
+            for leaf in [names::WRENCH, names::STATUS] {
+                let t = agent_topic(id, leaf);
+                if d.writer_count(&t) < 1 {
+                    missing.push(format!("writer of {t}"));
+                }
+            }
+        }
+        missing
+    }
+
+    fn publish_tick(&self, w: &World) -> Result<(), Abort> {
+        let k = w.tick();
+        let stamp = self.clock.stamp(k);
+        for (i, &id) in self.ids.iter().enumerate() {
+            let st = &w.states()[i];
+            self.state_pubs[i].publish(nd::state_msg(&self.clock, k, id, st))?;
+            let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
+            let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
+            self.odom_pubs[i].publish(ros_shell::odometry(stamp, &format!("agent_{id}"), &x, &v))?;
+        }
+        self.clock_pub.publish(Clock { clock: stamp })?;
+        Ok(())
+    }
+
+    fn progress(&self, w: &World, t0: Instant, last: &mut Instant, force: bool) {
+        if !force && last.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        *last = Instant::now();
+        let err = w.edge_errors().into_iter().fold(0.0, f64::max);
+        let rate = w.tick() as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        eprintln!("PROGRESS {} {} {:.3} {:.3e} {:.0}", w.tick(), self.s.ticks(), w.time(), err, rate);
+    }
+
+    /// Lockstep: publish tick k, wait for every u_i stamped with tick k, step, repeat.
+    fn lockstep(&mut self, w: &mut World, tick_timeout: Duration, startup_timeout: Duration) -> Result<(), Abort> {
+        let n = self.ids.len();
+        self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
+        let t0 = Instant::now();
+        let mut last_progress = Instant::now();
+        let mut u: Vec<Option<Vector6<f64>>> = vec![None; n];
+        loop {
+            let k = w.tick();
+            self.publish_tick(w)?;
+            self.progress(w, t0, &mut last_progress, false);
+            if w.done() {
+                self.progress(w, t0, &mut last_progress, true);
+                return Ok(());
+            }
+            // The first tick also covers the agents' last discovery steps.
+            let timeout = if k == 0 { startup_timeout } else { tick_timeout };
+            let deadline = Instant::now() + timeout;
+            u.iter_mut().for_each(|x| *x = None);
+            let mut have = 0;
+            while have < n {
+                self.check_stop()?;
+                for (i, sub) in self.wrench_subs.iter().enumerate() {
+                    for m in sub.take_all()? {
+                        let Some(tick) = self.clock.tick_of(m.header.stamp) else {
+                            return Err(Abort::Failed(format!(
+                                "/agent_{}: wrench stamp {:?} is not a tick time",
+                                self.ids[i], m.header.stamp
+                            )));
+                        };
+                        if tick == k {
+                            if u[i].is_none() {
+                                have += 1;
+                            }
+                            u[i] = Some(nd::wrench_of(&m));
+                        } else if tick > k {
+                            return Err(Abort::Failed(format!(
+                                "/agent_{} sent u for tick {tick} while the world is at tick {k}",
+                                self.ids[i]
+                            )));
+                        }
+                    }
+                }
+                if have == n {
+                    break;
+                }
+                self.poll_agent_status()?;
+                self.check_lost(&format!("while the world waited for u of tick {k}"))?;
+                if Instant::now() >= deadline {
+                    let missing: Vec<String> = self
+                        .ids
+                        .iter()
+                        .zip(&u)
+                        .filter(|(_, x)| x.is_none())
+                        .map(|(id, _)| format!("/agent_{id}"))
+                        .collect();
+                    return Err(Abort::Failed(format!(
+                        "lockstep tick {k}: no u from {} within {:.1} s (process lost or stuck)",
+                        missing.join(", "),
+                        timeout.as_secs_f64()
+                    )));
+                }
+                self.sh.wait_until(deadline.min(Instant::now() + Duration::from_millis(100)))?;
+            }
+            let uu: Vec<Vector6<f64>> = u.iter().map(|x| x.unwrap()).collect();
+            w.step(&uu).map_err(|e| anyhow!("{e}"))?;
+        }
+    }
+
+    /// Realtime: wait for one u from every agent, then step on the wall clock every control
+    /// period holding the last u_i of each agent.
+    fn realtime(&mut self, w: &mut World, tick_timeout: Duration, startup_timeout: Duration) -> Result<(), Abort> {
+        let n = self.ids.len();
+        self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
+        self.publish_tick(w)?;
+        let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
+        let mut last_new: Vec<Instant> = vec![Instant::now(); n];
+        // Wait for a first u from everyone.
+        let deadline = Instant::now() + startup_timeout;
+        loop {
+            self.check_stop()?;
+            self.take_latest(&mut u, &mut last_new)?;
+            if u.iter().all(Option::is_some) {
+                break;
+            }
+            self.poll_agent_status()?;
+            self.check_lost("before the first tick")?;
+            if Instant::now() >= deadline {
+                let missing: Vec<String> = self
+                    .ids
+                    .iter()
+                    .zip(&u)
+                    .filter(|(_, x)| x.is_none())
+                    .map(|(id, _)| format!("/agent_{id}"))
+                    .collect();
+                return Err(Abort::Failed(format!(
+                    "realtime start: no u from {} within {:.1} s",
+                    missing.join(", "),
+                    startup_timeout.as_secs_f64()
+                )));
+            }
+            self.sh.wait(Duration::from_millis(50))?;
+        }
+        let period = Duration::from_nanos(self.clock.period_ns);
+        let t0 = Instant::now();
+        let mut last_progress = Instant::now();
+        let mut overruns = 0u64;
+        let mut max_age = 0u64;
+        while !w.done() {
+            let k = w.tick();
+            let deadline = t0 + period * (k as u32 + 1);
+            loop {
+                self.check_stop()?;
+                self.take_latest(&mut u, &mut last_new)?;
+                if Instant::now() >= deadline {
+                    break;
+                }
+                self.sh.wait_until(deadline)?;
+            }
+            self.poll_agent_status()?;
+            self.check_lost(&format!("at tick {k}"))?;
+            for (i, t) in last_new.iter().enumerate() {
+                if t.elapsed() > tick_timeout {
+                    return Err(Abort::Failed(format!(
+                        "realtime tick {k}: no new u from /agent_{} for {:.1} s (process lost or stuck)",
+                        self.ids[i],
+                        t.elapsed().as_secs_f64()
+                    )));
+                }
+            }
+            let uu: Vec<Vector6<f64>> = u.iter().map(|x| x.unwrap().1).collect();
+            for (tick, _) in u.iter().flatten() {
+                max_age = max_age.max(k.saturating_sub(*tick));
+            }
+            w.step(&uu).map_err(|e| anyhow!("{e}"))?;
+            self.publish_tick(w)?;
+            if Instant::now() > deadline + period {
+                overruns += 1;
+            }
+            self.progress(w, t0, &mut last_progress, false);
+        }
+        self.progress(w, t0, &mut last_progress, true);
+        info!("/world: realtime: {overruns} ticks overran by more than a period; oldest u applied was {max_age} ticks old");
+        Ok(())
+    }
+
+    /// Keeps the newest u of each agent (by tick).
+    fn take_latest(&self, u: &mut [Option<(u64, Vector6<f64>)>], last_new: &mut [Instant]) -> Result<(), Abort> {
+        for (i, sub) in self.wrench_subs.iter().enumerate() {
+            for m in sub.take_all()? {
+                let Some(tick) = self.clock.tick_of(m.header.stamp) else {
+                    continue;
+                };
+                if u[i].is_none_or(|(t, _)| tick >= t) {
+                    u[i] = Some((tick, nd::wrench_of(&m)));
+                    last_new[i] = Instant::now();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Announces the end and gives the agents a moment to read it (they exit on DONE/FAILED),
+    /// so that the reliable status sample is delivered before this participant goes away.
+    fn finish(&mut self, tick: u64, state: u8, message: String) {
+        self.publish_status(state, tick, message);
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            let _ = self.sh.wait(Duration::from_millis(20));
+            let _ = self.poll_agent_status();
+            let d = self.sh.discovery();
+            // Done when every agent has said goodbye or has left the graph.
+            let all_gone = self.ids.iter().enumerate().all(|(i, &id)| {
+                let ended = self.agent_status[i]
+                    .as_ref()
+                    .is_some_and(|s| s.state == NodeStatus::DONE || s.state == NodeStatus::FAILED);
+                ended || d.writer_count(&agent_topic(id, names::STATUS)) == 0
+            });
+            if all_gone {
+                break;
+            }
+        }
+    }
+}
