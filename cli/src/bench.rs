@@ -74,7 +74,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         s_long.t_final = 1e6; // the budget, not t_final, ends the measurement
         rows.push(measure(format!("lattice{n}"), &s_long, a.seconds));
     }
-    println!("in-process simulator (one thread), control period 0.01 s, 10 physics substeps per tick");
+    println!(
+        "in-process simulator (one thread), control period 0.01 s, 10 physics substeps per tick"
+    );
     println!("  scenario       agents     ticks   ticks/s    us/tick   real-time factor @100 Hz");
     for r in &rows {
         println!(
@@ -87,11 +89,15 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             r.ticks_per_s() / 100.0
         );
     }
-    let lattice: Vec<&Row> = rows.iter().filter(|r| r.name.starts_with("lattice")).collect();
+    let lattice: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.name.starts_with("lattice"))
+        .collect();
     let mut growth = Vec::new();
     for pair in lattice.windows(2) {
         let (x, y) = (pair[0], pair[1]);
-        let exponent = (y.us_per_tick() / x.us_per_tick()).ln() / (y.agents as f64 / x.agents as f64).ln();
+        let exponent =
+            (y.us_per_tick() / x.us_per_tick()).ln() / (y.agents as f64 / x.agents as f64).ln();
         println!(
             "  cost per tick {} -> {} agents: x{:.1} (grows like N^{exponent:.2})",
             x.agents,

@@ -14,7 +14,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "formation", version, about = "Distributed position and orientation formation control of rigid bodies (Verginis, Nikou, Dimarogonas)")]
+#[command(
+    name = "formation",
+    version,
+    about = "Distributed position and orientation formation control of rigid bodies (Verginis, Nikou, Dimarogonas)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -143,10 +147,14 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
         processes: 1,
     });
     write_file(&a.out.join("summary.json"), &summary.to_json_pretty())?;
+    write_file(&a.out.join("scenario.yaml"), &s.to_yaml())?;
     write_file(&a.out.join("trajectory.csv"), &w.trajectory_csv())?;
     if !a.quiet {
         println!("{}", summary.table());
-        println!("wrote {}/summary.json and trajectory.csv", a.out.display());
+        println!(
+            "wrote {0}/summary.json, {0}/trajectory.csv and {0}/scenario.yaml",
+            a.out.display()
+        );
     }
     Ok(if summary.all_specs_held { 0 } else { 1 })
 }

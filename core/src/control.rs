@@ -121,7 +121,9 @@ pub fn control_input(
     let g = total_gradient(me, terms);
     let force = -Vector3::new(g[0], g[1], g[2]);
     let torque = -(inv.transpose() * Vector3::new(g[3], g[4], g[5]));
-    let u_grad = Vector6::new(force[0], force[1], force[2], torque[0], torque[1], torque[2]);
+    let u_grad = Vector6::new(
+        force[0], force[1], force[2], torque[0], torque[1], torque[2],
+    );
     -params.k * state.v + gravity_vector(s, params) + u_grad
 }
 

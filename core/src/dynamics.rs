@@ -143,7 +143,10 @@ mod tests {
         };
         let (e1, e2) = (err(0.02), err(0.01));
         let order = (e1 / e2).log2();
-        assert!(order > 3.5 && order < 4.6, "observed order {order} ({e1} -> {e2})");
+        assert!(
+            order > 3.5 && order < 4.6,
+            "observed order {order} ({e1} -> {e2})"
+        );
         assert!(err(1e-3) < 1e-10, "{}", err(1e-3));
     }
 
@@ -157,12 +160,17 @@ mod tests {
         let (xdot, _) = derivative(&p, 0.0, &s, &Vector6::zeros());
         let q = s.angles();
         let qdot: Vector3<f64> = xdot.fixed_rows::<3>(3).into_owned();
-        let i_dot = (world_inertia(&p, &(q + qdot * h)) - world_inertia(&p, &(q - qdot * h))) / (2.0 * h);
+        let i_dot =
+            (world_inertia(&p, &(q + qdot * h)) - world_inertia(&p, &(q - qdot * h))) / (2.0 * h);
         let c = skew(&s.angular_velocity()) * world_inertia(&p, &q);
         let n = i_dot - 2.0 * c;
         // the translational block of Mdot - 2C is zero
         assert!((n + n.transpose()).norm() < 1e-7, "{}", n + n.transpose());
-        for y in [Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.3, -0.7, 0.2), Vector3::new(-1.0, 2.0, 0.5)] {
+        for y in [
+            Vector3::new(1.0, 0.0, 0.0),
+            Vector3::new(0.3, -0.7, 0.2),
+            Vector3::new(-1.0, 2.0, 0.5),
+        ] {
             assert!(y.dot(&(n * y)).abs() < 1e-7);
         }
         // and C is the Coriolis term of the dynamics

@@ -39,9 +39,17 @@ pub const SPACING: f64 = 2.0;
 pub fn lattice(n: usize, seed: u64) -> Scenario {
     let mut rng = Rng::new(seed);
     let side = (n as f64).cbrt().ceil() as usize;
-    let cell = |k: usize| Vector3::new((k % side) as f64, ((k / side) % side) as f64, (k / (side * side)) as f64);
+    let cell = |k: usize| {
+        Vector3::new(
+            (k % side) as f64,
+            ((k / side) % side) as f64,
+            (k / (side * side)) as f64,
+        )
+    };
     let centre = Vector3::repeat((side as f64 - 1.0) / 2.0);
-    let jitter = |rng: &mut Rng, a: f64| Vector3::new(rng.uniform(-a, a), rng.uniform(-a, a), rng.uniform(-a, a));
+    let jitter = |rng: &mut Rng, a: f64| {
+        Vector3::new(rng.uniform(-a, a), rng.uniform(-a, a), rng.uniform(-a, a))
+    };
     let mut agents = Vec::with_capacity(n);
     let mut target = Vec::with_capacity(n);
     for k in 0..n {

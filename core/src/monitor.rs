@@ -127,9 +127,8 @@ pub fn margins(s: &Scenario, states: &[AgentState]) -> Margins {
     let n = s.agents.len();
     for i in 0..n {
         let (ai, pi) = (&s.agents[i], states[i].position());
-        for j in i + 1..n {
-            let aj = &s.agents[j];
-            let gap = (pi - states[j].position()).norm() - (ai.radius + aj.radius);
+        for (aj, sj) in s.agents.iter().zip(states).skip(i + 1) {
+            let gap = (pi - sj.position()).norm() - (ai.radius + aj.radius);
             m.agent_collision
                 .offer(gap, || format!("agents {}-{}", ai.id, aj.id));
         }
@@ -139,7 +138,8 @@ pub fn margins(s: &Scenario, states: &[AgentState]) -> Margins {
                 .offer(gap, || format!("agent {} / obstacle {z}", ai.id));
         }
         let gap = s.workspace_radius - (pi.norm() + ai.radius);
-        m.workspace_boundary.offer(gap, || format!("agent {}", ai.id));
+        m.workspace_boundary
+            .offer(gap, || format!("agent {}", ai.id));
         let theta = states[i].x[4];
         m.singularity
             .offer(FRAC_PI_2 - theta.abs(), || format!("agent {}", ai.id));
@@ -150,7 +150,8 @@ pub fn margins(s: &Scenario, states: &[AgentState]) -> Margins {
         };
         let d = s.agents[i].sensing_radius.min(s.agents[j].sensing_radius);
         let gap = d - (states[i].position() - states[j].position()).norm();
-        m.connectivity.offer(gap, || format!("edge {}-{}", e.i, e.j));
+        m.connectivity
+            .offer(gap, || format!("edge {}-{}", e.i, e.j));
     }
     m
 }
@@ -242,8 +243,8 @@ impl SpecMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::{AgentParams, Edge, Obstacle};
     use crate::potential::Barriers;
+    use crate::scenario::{AgentParams, Edge, Obstacle};
     use nalgebra::{Vector3, Vector6};
 
     fn two_agents() -> Scenario {
@@ -261,9 +262,16 @@ mod tests {
             name: "m".into(),
             description: None,
             workspace_radius: 5.0,
-            obstacles: vec![Obstacle { center: Vector3::new(0.0, 3.0, 0.0), radius: 1.0 }],
+            obstacles: vec![Obstacle {
+                center: Vector3::new(0.0, 3.0, 0.0),
+                radius: 1.0,
+            }],
             agents: vec![a(1), a(2)],
-            edges: vec![Edge { i: 1, j: 2, x_des: Vector6::zeros() }],
+            edges: vec![Edge {
+                i: 1,
+                j: 2,
+                x_des: Vector6::zeros(),
+            }],
             kappa: 1.0,
             barriers: Barriers::default(),
             t_final: 1.0,
@@ -277,7 +285,9 @@ mod tests {
     #[test]
     fn margins_and_first_violation() {
         let s = two_agents();
-        let at = |x: f64, th: f64| AgentState::at_rest(Vector3::new(x, 0.0, 0.0), Vector3::new(0.0, th, 0.0));
+        let at = |x: f64, th: f64| {
+            AgentState::at_rest(Vector3::new(x, 0.0, 0.0), Vector3::new(0.0, th, 0.0))
+        };
         let mut mon = SpecMonitor::default();
         let m = mon.observe(&s, 0.0, &[at(-1.0, 0.0), at(1.0, 0.2)]);
         assert!((m.agent_collision.value - 1.0).abs() < 1e-12);
@@ -292,7 +302,10 @@ mod tests {
         mon.observe(&s, 0.6, &[at(-0.3, 0.0), at(0.3, 0.0)]);
         assert_eq!(mon.violations.len(), 1);
         let v = &mon.violations[0];
-        assert_eq!((v.spec, v.t, v.at.as_str()), (Spec::AgentCollision, 0.5, "agents 1-2"));
+        assert_eq!(
+            (v.spec, v.t, v.at.as_str()),
+            (Spec::AgentCollision, 0.5, "agents 1-2")
+        );
         assert!((v.margin + 0.2).abs() < 1e-12);
         assert!((mon.worst.agent_collision.value + 0.4).abs() < 1e-12);
         assert!(!mon.held(Spec::AgentCollision) && mon.held(Spec::Connectivity));

@@ -313,7 +313,12 @@ mod tests {
 
     /// Central differences with step h of the potential of agent 1 in every coordinate of
     /// every agent, compared with the analytic gradient.
-    fn check_gradients(s: &Scenario, xs: [Vector6<f64>; 3], h: f64, rel: f64) -> Result<(), String> {
+    fn check_gradients(
+        s: &Scenario,
+        xs: [Vector6<f64>; 3],
+        h: f64,
+        rel: f64,
+    ) -> Result<(), String> {
         let sensed: Vec<Sensed> = (1..3)
             .map(|k| Sensed {
                 params: &s.agents[k],
@@ -331,13 +336,15 @@ mod tests {
                     y[slot][c] += k * h;
                     potential_of(s, &y)
                 };
-                let (Some(f2), Some(f1), Some(m1), Some(m2)) = (at(2.0), at(1.0), at(-1.0), at(-2.0))
+                let (Some(f2), Some(f1), Some(m1), Some(m2)) =
+                    (at(2.0), at(1.0), at(-1.0), at(-2.0))
                 else {
                     continue; // the stencil leaves the domain
                 };
                 let fd = (-f2 + 8.0 * f1 - 8.0 * m1 + m2) / (12.0 * h);
                 // truncation (relative) + the rounding of P itself divided by the step
-                let tol = rel * fd.abs().max(g[c].abs()) + 1e2 * f64::EPSILON * ev.potential / h + 1e-9;
+                let tol =
+                    rel * fd.abs().max(g[c].abs()) + 1e2 * f64::EPSILON * ev.potential / h + 1e-9;
                 if (fd - g[c]).abs() > tol {
                     return Err(format!(
                         "slot {slot} coord {c}: analytic {} vs finite difference {fd} (P = {})",

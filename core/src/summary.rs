@@ -124,7 +124,11 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
         let k = Spec::ALL.iter().position(|x| *x == spec).unwrap_or(0);
         MarginSpec {
             held: mon.held(spec),
-            min_margin: if m.value.is_infinite() { None } else { Some(m.value) },
+            min_margin: if m.value.is_infinite() {
+                None
+            } else {
+                Some(m.value)
+            },
             at: m.at.clone(),
             t: mon.worst_t[k],
         }
@@ -163,7 +167,13 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
         })
         .collect();
     let max_final_speed = agents.iter().map(|a| a.final_speed).fold(0.0, f64::max);
-    let convergence = convergence(w, formation_held, max_final_error, max_final_speed, all_safe);
+    let convergence = convergence(
+        w,
+        formation_held,
+        max_final_error,
+        max_final_speed,
+        all_safe,
+    );
     Summary {
         scenario: s.name.clone(),
         mode: meta.mode,
@@ -230,7 +240,10 @@ fn convergence(
         " after a safety spec was violated".to_string()
     };
     let h = w.error_history();
-    let earlier = h.get(h.len() - h.len() / 5 - 1).copied().unwrap_or(f64::NAN);
+    let earlier = h
+        .get(h.len() - h.len() / 5 - 1)
+        .copied()
+        .unwrap_or(f64::NAN);
     let stalled_by_progress = max_final_error > STALL_PROGRESS * earlier;
     if max_final_speed < STALL_SPEED || stalled_by_progress {
         let why = if max_final_speed < STALL_SPEED {
@@ -273,12 +286,24 @@ impl Summary {
         let _ = writeln!(
             o,
             "scenario {} ({}, {}): {} ticks to t = {} s in {:.2} s wall, {} process(es)",
-            self.scenario, self.mode, self.clock, self.ticks, self.t_final, self.wall_s, self.processes
+            self.scenario,
+            self.mode,
+            self.clock,
+            self.ticks,
+            self.t_final,
+            self.wall_s,
+            self.processes
         );
         let _ = writeln!(o, "\n  edge    final error   settling time");
         for e in &self.edges {
-            let st = e.settling_time.map_or("never".to_string(), |t| format!("{t:.2} s"));
-            let _ = writeln!(o, "  {:>2}-{:<2}   {:>11.3e}   {st:>13}", e.i, e.j, e.final_error);
+            let st = e
+                .settling_time
+                .map_or("never".to_string(), |t| format!("{t:.2} s"));
+            let _ = writeln!(
+                o,
+                "  {:>2}-{:<2}   {:>11.3e}   {st:>13}",
+                e.i, e.j, e.final_error
+            );
         }
         let _ = writeln!(o, "\n  agent   final gamma     min beta     max |u|");
         for a in &self.agents {
@@ -304,7 +329,13 @@ impl Summary {
             ("connectivity", &sp.connectivity),
         ] {
             let v = m.min_margin.map_or("-".to_string(), |v| format!("{v:.4}"));
-            let _ = writeln!(o, "  {name:<20}  {v:>10}    {} (min at t = {:.2} s, {})", ok(m.held), m.t, m.at);
+            let _ = writeln!(
+                o,
+                "  {name:<20}  {v:>10}    {} (min at t = {:.2} s, {})",
+                ok(m.held),
+                m.t,
+                m.at
+            );
         }
         let _ = writeln!(
             o,
@@ -315,7 +346,11 @@ impl Summary {
             sp.singularity.at
         );
         for v in &self.violations {
-            let _ = writeln!(o, "  !! {} VIOLATED at t = {:.4} s: {} (margin {:.6})", v.spec, v.t, v.at, v.margin);
+            let _ = writeln!(
+                o,
+                "  !! {} VIOLATED at t = {:.4} s: {} (margin {:.6})",
+                v.spec, v.t, v.at, v.margin
+            );
         }
         if !self.convergence.converged {
             let _ = writeln!(o, "  !! {}", self.convergence.message);

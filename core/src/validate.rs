@@ -138,7 +138,9 @@ pub fn load(text: &str, origin: &str) -> Result<(Scenario, Report), ParseError> 
 }
 
 /// Checks a resolved scenario (and the file it came from, for field names and for the values
-/// that were set explicitly) against the paper.
+/// that were set explicitly) against the paper. When some number is NaN or infinite, only that
+/// is reported together with the checks that do not need it (ids, edges, signs, timing): the
+/// geometric checks would only repeat it.
 pub fn validate(file: &ScenarioFile, s: &Scenario) -> Report {
     let mut v = Validator {
         file,

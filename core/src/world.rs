@@ -193,9 +193,8 @@ impl World {
             let (gamma, beta) = match control::evaluate(s, a.id, &x, &obs) {
                 Ok(ev) => (ev.gamma, ev.beta),
                 Err(_) => {
-                    let g = potential::gamma(s, a.id, &x, |j| {
-                        s.index_of(j).map(|k| self.states[k].x)
-                    });
+                    let g =
+                        potential::gamma(s, a.id, &x, |j| s.index_of(j).map(|k| self.states[k].x));
                     (g, 0.0)
                 }
             };
@@ -219,10 +218,15 @@ impl World {
         }
         let mut max_err: f64 = 0.0;
         for (e, err) in self.edge_errors().into_iter().enumerate() {
-            if !(err < s.tolerance) {
+            // NaN errors count as above the tolerance
+            if err.is_nan() || err >= s.tolerance {
                 self.edge_last_above[e] = Some(t);
             }
-            max_err = if err.is_nan() { f64::NAN } else { max_err.max(err) };
+            max_err = if err.is_nan() {
+                f64::NAN
+            } else {
+                max_err.max(err)
+            };
         }
         self.error_history.push(max_err);
         if self.recording {

@@ -28,9 +28,19 @@ fn run(s: &Scenario) -> (World, Summary) {
 fn assert_all_held(name: &str) -> (World, Summary) {
     let (w, sum) = run(&load(name));
     assert!(sum.all_specs_held, "{name}:\n{}", sum.table());
-    assert!(sum.convergence.converged, "{name}: {}", sum.convergence.message);
+    assert!(
+        sum.convergence.converged,
+        "{name}: {}",
+        sum.convergence.message
+    );
     for e in &sum.edges {
-        assert!(e.final_error < 1e-3, "{name}: edge {}-{} error {}", e.i, e.j, e.final_error);
+        assert!(
+            e.final_error < 1e-3,
+            "{name}: edge {}-{} error {}",
+            e.i,
+            e.j,
+            e.final_error
+        );
     }
     for m in [
         &sum.specs.agent_collision,
@@ -49,8 +59,15 @@ fn paper_holds_all_specs_and_converges_below_1e_3() {
     assert_eq!(w.tick(), 3000);
     assert_eq!(sum.t_final, 30.0);
     // the same numbers the reference implementation reports, to within its rounding
-    let slowest = sum.edges.iter().filter_map(|e| e.settling_time).fold(0.0, f64::max);
-    assert!(slowest > 8.0 && slowest < 12.0, "slowest edge settles at {slowest} s");
+    let slowest = sum
+        .edges
+        .iter()
+        .filter_map(|e| e.settling_time)
+        .fold(0.0, f64::max);
+    assert!(
+        slowest > 8.0 && slowest < 12.0,
+        "slowest edge settles at {slowest} s"
+    );
     assert!(sum.specs.obstacle_collision.min_margin.unwrap() > 0.3);
 }
 
@@ -74,13 +91,22 @@ fn crossing_agents_exchange_sides_and_need_the_barrier() {
     let (w, _) = assert_all_held("crossing");
     let p = |k: usize| w.states()[k].position();
     let (p1, p2, p3, p4) = (p(0), p(1), p(2), p(3));
-    assert!(s.agents[0].p0.x < s.agents[1].p0.x && p1.x > p2.x + 2.0, "1 and 2 swapped along x");
-    assert!(s.agents[2].p0.y > s.agents[3].p0.y && p3.y < p4.y - 2.0, "3 and 4 swapped along y");
+    assert!(
+        s.agents[0].p0.x < s.agents[1].p0.x && p1.x > p2.x + 2.0,
+        "1 and 2 swapped along x"
+    );
+    assert!(
+        s.agents[2].p0.y > s.agents[3].p0.y && p3.y < p4.y - 2.0,
+        "3 and 4 swapped along y"
+    );
 
     let mut ablated = s.clone();
     ablated.barriers.agent = false;
     let (_, sum) = run(&ablated);
-    assert!(!sum.specs.agent_collision.held, "without barriers they must collide");
+    assert!(
+        !sum.specs.agent_collision.held,
+        "without barriers they must collide"
+    );
     assert!(sum.specs.agent_collision.min_margin.unwrap() < 0.0);
     assert!(sum.violations.iter().any(|v| v.spec == "agent_collision"));
 }
@@ -90,9 +116,18 @@ fn crossing_agents_exchange_sides_and_need_the_barrier() {
 fn paper_as_printed_stalls_and_is_reported() {
     let (_, sum) = run(&load("paper_as_printed"));
     assert!(!sum.all_specs_held && !sum.specs.formation.held);
-    assert_eq!(sum.convergence.status, "stalled", "{}", sum.convergence.message);
+    assert_eq!(
+        sum.convergence.status, "stalled",
+        "{}",
+        sum.convergence.message
+    );
     for a in sum.agents.iter().filter(|a| a.id != 1) {
-        assert!(a.final_gamma > 0.05 && a.final_gamma < 0.3, "agent {} gamma {}", a.id, a.final_gamma);
+        assert!(
+            a.final_gamma > 0.05 && a.final_gamma < 0.3,
+            "agent {} gamma {}",
+            a.id,
+            a.final_gamma
+        );
     }
 }
 

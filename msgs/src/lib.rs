@@ -15,7 +15,9 @@ use serde::{de::DeserializeOwned, Serialize};
 pub mod schema;
 
 /// A message type with its ROS 2 name (`PACKAGE/msg/NAME`).
-pub trait RosMessage: Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static {
+pub trait RosMessage:
+    Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static
+{
     /// ROS 2 package, e.g. `"geometry_msgs"`.
     const PACKAGE: &'static str;
     /// Message name inside the package, e.g. `"WrenchStamped"`.

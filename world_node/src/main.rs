@@ -31,7 +31,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(Parser, Debug)]
-#[command(name = "world_node", about = "The world of the distributed formation run (ROS 2 node /world)")]
+#[command(
+    name = "world_node",
+    about = "The world of the distributed formation run (ROS 2 node /world)"
+)]
 struct Args {
     /// Scenario file (YAML).
     #[arg(long)]
@@ -95,7 +98,6 @@ struct WorldNode {
     clock: TickClock,
     mode: ClockMode,
     ids: Vec<AgentId>,
-    sh: Shell,
     state_pubs: Vec<Pub<StateMsg>>,
     odom_pubs: Vec<Pub<Odometry>>,
     clock_pub: Pub<Clock>,
@@ -106,16 +108,20 @@ struct WorldNode {
     agent_status: Vec<Option<NodeStatus>>,
     /// Remote participant -> node name, learnt from who writes which topic.
     participants: HashMap<GuidPrefix, String>,
+    /// Last field: dropped after every publisher and subscription above.
+    sh: Shell,
 }
 
 fn run(args: &Args) -> Result<i32> {
-    let s = nd::load_scenario(&args.scenario, args.allow_infeasible).map_err(|e| BadInput(format!("{e:#}")))?;
+    let s = nd::load_scenario(&args.scenario, args.allow_infeasible)
+        .map_err(|e| BadInput(format!("{e:#}")))?;
     let clock = TickClock::new(s.control_period).map_err(|e| BadInput(format!("{e:#}")))?;
     let domain = match args.domain {
         Some(d) => d,
         None => ros_shell::domain_id_from_env().map_err(|e| BadInput(format!("{e:#}")))?,
     };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let mut node = WorldNode::new(s, clock, args.clock, domain)?;
     info!(
         "/world: scenario {:?}, {} agents, {} ticks of {} s, clock {}, domain {}",
@@ -130,8 +136,12 @@ fn run(args: &Args) -> Result<i32> {
         let mut w = World::new(&node.s);
         let start = Instant::now();
         match args.clock {
-            ClockMode::Lockstep => node.lockstep(&mut w, args.tick_timeout, args.startup_timeout)?,
-            ClockMode::Realtime => node.realtime(&mut w, args.tick_timeout, args.startup_timeout)?,
+            ClockMode::Lockstep => {
+                node.lockstep(&mut w, args.tick_timeout, args.startup_timeout)?
+            }
+            ClockMode::Realtime => {
+                node.realtime(&mut w, args.tick_timeout, args.startup_timeout)?
+            }
         }
         Ok((w, start.elapsed()))
     });
@@ -157,7 +167,11 @@ fn run(args: &Args) -> Result<i32> {
                 summary.all_specs_held
             );
             println!("{table}");
-            node.finish(w.tick(), NodeStatus::DONE, format!("done; all_specs_held={}", summary.all_specs_held));
+            node.finish(
+                w.tick(),
+                NodeStatus::DONE,
+                format!("done; all_specs_held={}", summary.all_specs_held),
+            );
             Ok(exit::OK)
         }
         Err(Abort::Interrupted(sig)) => {
@@ -236,7 +250,8 @@ impl WorldNode {
     fn poll_agent_status(&mut self) -> Result<(), Abort> {
         for (i, sub) in self.status_subs.iter().enumerate() {
             for m in sub.take_all()? {
-                let failed = (m.state == NodeStatus::FAILED).then(|| format!("{} failed: {}", m.node, m.message));
+                let failed = (m.state == NodeStatus::FAILED)
+                    .then(|| format!("{} failed: {}", m.node, m.message));
                 self.agent_status[i] = Some(m);
                 if let Some(msg) = failed {
                     return Err(Abort::Failed(msg));
@@ -260,7 +275,10 @@ impl WorldNode {
     fn check_lost(&mut self, what: &str) -> Result<(), Abort> {
         for lost in self.sh.lost_participants() {
             if let Some(name) = self.participants.get(&lost.participant) {
-                return Err(Abort::Failed(format!("{name} left the DDS graph ({}) {what}", lost.reason)));
+                return Err(Abort::Failed(format!(
+                    "{name} left the DDS graph ({}) {what}",
+                    lost.reason
+                )));
             }
         }
         Ok(())
@@ -314,8 +332,15 @@ impl WorldNode {
             match &self.agent_status[i] {
                 None => missing.push(format!("{name} (never heard from)")),
                 Some(st) if st.state != NodeStatus::READY && st.state != NodeStatus::RUNNING => {
-                    let detail = if st.message.is_empty() { String::new() } else { format!(": {}", st.message) };
-                    missing.push(format!("{name} ({}{detail})", NodeStatus::state_name(st.state)))
+                    let detail = if st.message.is_empty() {
+                        String::new()
+                    } else {
+                        format!(": {}", st.message)
+                    };
+                    missing.push(format!(
+                        "{name} ({}{detail})",
+                        NodeStatus::state_name(st.state)
+                    ))
                 }
                 _ => {}
             }
@@ -342,7 +367,12 @@ impl WorldNode {
             self.state_pubs[i].publish(nd::state_msg(&self.clock, k, id, st))?;
             let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
             let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
-            self.odom_pubs[i].publish(ros_shell::odometry(stamp, &format!("agent_{id}"), &x, &v))?;
+            self.odom_pubs[i].publish(ros_shell::odometry(
+                stamp,
+                &format!("agent_{id}"),
+                &x,
+                &v,
+            ))?;
         }
         self.clock_pub.publish(Clock { clock: stamp })?;
         Ok(())
@@ -355,11 +385,23 @@ impl WorldNode {
         *last = Instant::now();
         let err = w.edge_errors().into_iter().fold(0.0, f64::max);
         let rate = w.tick() as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-        eprintln!("PROGRESS {} {} {:.3} {:.3e} {:.0}", w.tick(), self.s.ticks(), w.time(), err, rate);
+        eprintln!(
+            "PROGRESS {} {} {:.3} {:.3e} {:.0}",
+            w.tick(),
+            self.s.ticks(),
+            w.time(),
+            err,
+            rate
+        );
     }
 
     /// Lockstep: publish tick k, wait for every u_i stamped with tick k, step, repeat.
-    fn lockstep(&mut self, w: &mut World, tick_timeout: Duration, startup_timeout: Duration) -> Result<(), Abort> {
+    fn lockstep(
+        &mut self,
+        w: &mut World,
+        tick_timeout: Duration,
+        startup_timeout: Duration,
+    ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
         let t0 = Instant::now();
@@ -374,7 +416,11 @@ impl WorldNode {
                 return Ok(());
             }
             // The first tick also covers the agents' last discovery steps.
-            let timeout = if k == 0 { startup_timeout } else { tick_timeout };
+            let timeout = if k == 0 {
+                startup_timeout
+            } else {
+                tick_timeout
+            };
             let deadline = Instant::now() + timeout;
             u.iter_mut().for_each(|x| *x = None);
             let mut have = 0;
@@ -420,7 +466,8 @@ impl WorldNode {
                         timeout.as_secs_f64()
                     )));
                 }
-                self.sh.wait_until(deadline.min(Instant::now() + Duration::from_millis(100)))?;
+                self.sh
+                    .wait_until(deadline.min(Instant::now() + Duration::from_millis(100)))?;
             }
             let uu: Vec<Vector6<f64>> = u.iter().map(|x| x.unwrap()).collect();
             w.step(&uu).map_err(|e| anyhow!("{e}"))?;
@@ -429,7 +476,12 @@ impl WorldNode {
 
     /// Realtime: wait for one u from every agent, then step on the wall clock every control
     /// period holding the last u_i of each agent.
-    fn realtime(&mut self, w: &mut World, tick_timeout: Duration, startup_timeout: Duration) -> Result<(), Abort> {
+    fn realtime(
+        &mut self,
+        w: &mut World,
+        tick_timeout: Duration,
+        startup_timeout: Duration,
+    ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
         self.publish_tick(w)?;
@@ -505,7 +557,11 @@ impl WorldNode {
     }
 
     /// Keeps the newest u of each agent (by tick).
-    fn take_latest(&self, u: &mut [Option<(u64, Vector6<f64>)>], last_new: &mut [Instant]) -> Result<(), Abort> {
+    fn take_latest(
+        &self,
+        u: &mut [Option<(u64, Vector6<f64>)>],
+        last_new: &mut [Instant],
+    ) -> Result<(), Abort> {
         for (i, sub) in self.wrench_subs.iter().enumerate() {
             for m in sub.take_all()? {
                 let Some(tick) = self.clock.tick_of(m.header.stamp) else {
