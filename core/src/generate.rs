@@ -92,6 +92,7 @@ pub fn lattice(n: usize, seed: u64) -> Scenario {
         edges,
         kappa: 1.0,
         barriers: Barriers::default(),
+        edge_index: Default::default(),
         t_final: 10.0,
         control_period: 0.01,
         physics_step: 0.001,

@@ -15,6 +15,7 @@ pub mod control;
 pub mod dynamics;
 pub mod generate;
 pub mod geometry;
+pub mod grid;
 pub mod monitor;
 pub mod potential;
 pub mod scenario;

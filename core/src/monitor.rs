@@ -9,6 +9,7 @@
 //! * singularity `pi/2 - max |theta_i|`;
 //! * formation: `max over edges ||x_i - x_j - x_ij,des||` at the final time, below the tolerance.
 
+use crate::grid::Grid;
 use crate::scenario::Scenario;
 use crate::state::AgentState;
 use std::f64::consts::FRAC_PI_2;
@@ -124,14 +125,9 @@ pub fn margins(s: &Scenario, states: &[AgentState]) -> Margins {
         connectivity: Margin::none(),
         singularity: Margin::none(),
     };
-    let n = s.agents.len();
-    for i in 0..n {
-        let (ai, pi) = (&s.agents[i], states[i].position());
-        for (aj, sj) in s.agents.iter().zip(states).skip(i + 1) {
-            let gap = (pi - sj.position()).norm() - (ai.radius + aj.radius);
-            m.agent_collision
-                .offer(gap, || format!("agents {}-{}", ai.id, aj.id));
-        }
+    agent_collision(s, states, &mut m.agent_collision);
+    for (ai, st) in s.agents.iter().zip(states) {
+        let pi = st.position();
         for (z, o) in s.obstacles.iter().enumerate() {
             let gap = (pi - o.center).norm() - (ai.radius + o.radius);
             m.obstacle_collision
@@ -140,7 +136,7 @@ pub fn margins(s: &Scenario, states: &[AgentState]) -> Margins {
         let gap = s.workspace_radius - (pi.norm() + ai.radius);
         m.workspace_boundary
             .offer(gap, || format!("agent {}", ai.id));
-        let theta = states[i].x[4];
+        let theta = st.x[4];
         m.singularity
             .offer(FRAC_PI_2 - theta.abs(), || format!("agent {}", ai.id));
     }
@@ -154,6 +150,51 @@ pub fn margins(s: &Scenario, states: &[AgentState]) -> Margins {
             .offer(gap, || format!("edge {}-{}", e.i, e.j));
     }
     m
+}
+
+/// Teams larger than this use the spatial grid for the inter-agent margin.
+pub const GRID_MIN_AGENTS: usize = 200;
+
+/// The smallest inter-agent gap `||p_i - p_j|| - (r_i + r_j)`, exact. Large teams look only at
+/// pairs in neighbouring grid cells first: every other pair is farther apart than a cell, so
+/// if the best gap found is below `cell - 2 r_max` it is the global minimum; otherwise (a sparse
+/// team) all pairs are checked.
+fn agent_collision(s: &Scenario, states: &[AgentState], out: &mut Margin) {
+    let n = s.agents.len();
+    let all_pairs = |out: &mut Margin| {
+        for i in 0..n {
+            let (ai, pi) = (&s.agents[i], states[i].position());
+            for (aj, sj) in s.agents.iter().zip(states).skip(i + 1) {
+                let gap = (pi - sj.position()).norm() - (ai.radius + aj.radius);
+                out.offer(gap, || format!("agents {}-{}", ai.id, aj.id));
+            }
+        }
+    };
+    if n <= GRID_MIN_AGENTS || states.iter().any(|st| !st.is_finite()) {
+        return all_pairs(out);
+    }
+    let r_max = s.agents.iter().map(|a| a.radius).fold(0.0, f64::max);
+    let cell = s
+        .agents
+        .iter()
+        .map(|a| a.sensing_radius)
+        .fold(4.0 * r_max, f64::max);
+    let positions: Vec<_> = states.iter().map(|st| st.position()).collect();
+    let grid = Grid::new(cell, &positions);
+    let mut best = Margin::none();
+    for i in 0..n {
+        let ai = &s.agents[i];
+        for j in grid.around(&positions[i]).filter(|&j| j > i) {
+            let aj = &s.agents[j];
+            let gap = (positions[i] - positions[j]).norm() - (ai.radius + aj.radius);
+            best.offer(gap, || format!("agents {}-{}", ai.id, aj.id));
+        }
+    }
+    if best.value <= cell - 2.0 * r_max {
+        out.offer(best.value, || best.at.clone());
+    } else {
+        all_pairs(out);
+    }
 }
 
 /// The first moment a spec failed.
@@ -274,6 +315,7 @@ mod tests {
             }],
             kappa: 1.0,
             barriers: Barriers::default(),
+            edge_index: Default::default(),
             t_final: 1.0,
             control_period: 0.1,
             physics_step: 0.1,

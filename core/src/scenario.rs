@@ -6,7 +6,9 @@
 
 use nalgebra::{Vector3, Vector6};
 use serde::{Deserialize, Deserializer, Serialize};
+use std::collections::HashMap;
 use std::fmt;
+use std::sync::OnceLock;
 
 /// Identifier of an agent as written in the scenario file (the paper's `i`).
 pub type AgentId = u32;
@@ -255,6 +257,16 @@ pub struct Edge {
     pub x_des: Vector6<f64>,
 }
 
+/// Per-agent edge lists of a [`Scenario`] (a cache; equal to every other index).
+#[derive(Debug, Clone, Default)]
+pub struct EdgeIndex(OnceLock<HashMap<AgentId, Vec<usize>>>);
+
+impl PartialEq for EdgeIndex {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 /// A resolved scenario. Agents are sorted by id; the index of an agent in `agents` is its
 /// index everywhere else (states, controls).
 #[derive(Debug, Clone, PartialEq)]
@@ -268,6 +280,9 @@ pub struct Scenario {
     pub kappa: f64,
     /// Barrier switches; all on unless an ablation study turns one off (never from a file).
     pub barriers: crate::potential::Barriers,
+    /// Cache of each agent's edges, built on first use of [`Scenario::edges_of`]: leave it
+    /// `Default::default()`, and build a new `Scenario` rather than editing `edges` afterwards.
+    pub edge_index: EdgeIndex,
     pub t_final: f64,
     pub control_period: f64,
     pub physics_step: f64,
@@ -368,6 +383,7 @@ impl ScenarioFile {
             edges,
             kappa: self.controller.kappa,
             barriers: Default::default(),
+            edge_index: Default::default(),
             t_final: s.t_final,
             control_period: s.control_period,
             physics_step: s.physics_step,
@@ -393,9 +409,20 @@ impl Scenario {
         ((self.control_period / self.physics_step).round() as u32).max(1)
     }
 
-    /// The formation edges of agent `id` as (partner, desired x_id - x_partner).
+    /// The formation edges of agent `id` as (partner, desired x_id - x_partner), in file order.
     pub fn edges_of(&self, id: AgentId) -> impl Iterator<Item = (AgentId, Vector6<f64>)> + '_ {
-        self.edges.iter().filter_map(move |e| {
+        let index = self.edge_index.0.get_or_init(|| {
+            let mut m: HashMap<AgentId, Vec<usize>> = HashMap::new();
+            for (k, e) in self.edges.iter().enumerate() {
+                m.entry(e.i).or_default().push(k);
+                if e.j != e.i {
+                    m.entry(e.j).or_default().push(k);
+                }
+            }
+            m
+        });
+        let mine: &[usize] = index.get(&id).map_or(&[], |v| v.as_slice());
+        mine.iter().map(|&k| &self.edges[k]).filter_map(move |e| {
             if e.i == id {
                 Some((e.j, e.x_des))
             } else if e.j == id {

@@ -3,6 +3,7 @@
 //! u_i (terms summed in ascending source id) -> one control period of physics.
 
 use crate::control::{self, GradientTerm};
+use crate::grid::Candidates;
 use crate::scenario::Scenario;
 use crate::world::World;
 use nalgebra::Vector6;
@@ -12,12 +13,13 @@ use nalgebra::Vector6;
 /// model; an agent whose potential is undefined publishes no terms and commands the fail-safe.
 pub fn controls(w: &World) -> Vec<Vector6<f64>> {
     let s = w.scenario();
-    let obs = w.observations();
+    let near = Candidates::new(s, w.observations());
+    let obs = near.all();
     let n = s.agents.len();
     let mut inbox: Vec<Vec<GradientTerm>> = vec![Vec::new(); n];
     let mut failed = vec![false; n];
     for (j, a) in s.agents.iter().enumerate() {
-        let (terms, err) = control::agent_terms(s, a.id, &obs[j].x, &obs);
+        let (terms, err) = control::agent_terms(s, a.id, &obs[j].x, &near.of(j));
         failed[j] = err.is_some();
         for t in terms {
             if let Some(i) = s.index_of(t.target) {

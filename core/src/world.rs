@@ -4,6 +4,7 @@
 
 use crate::control::{self, Observation};
 use crate::dynamics::rk4_step;
+use crate::grid::Candidates;
 use crate::monitor::{Margins, SpecMonitor};
 use crate::potential;
 use crate::scenario::Scenario;
@@ -185,12 +186,12 @@ impl World {
     fn observe_tick(&mut self, u: Option<&[Vector6<f64>]>) {
         let s = &self.scenario;
         let t = self.time();
-        let obs = self.observations();
+        let near = Candidates::new(s, self.observations());
         let mut row = Vec::with_capacity(1 + PER_AGENT * s.agents.len() + 5);
         row.push(t);
         for (i, a) in s.agents.iter().enumerate() {
             let x = self.states[i].x;
-            let (gamma, beta) = match control::evaluate(s, a.id, &x, &obs) {
+            let (gamma, beta) = match control::evaluate(s, a.id, &x, &near.of(i)) {
                 Ok(ev) => (ev.gamma, ev.beta),
                 Err(_) => {
                     let g =
