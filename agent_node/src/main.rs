@@ -49,6 +49,10 @@ struct Args {
     /// Seconds without the awaited gradient terms of another agent before it counts as lost.
     #[arg(long, default_value = "10", value_parser = nd::seconds)]
     tick_timeout: Duration,
+    /// Realtime: another agent's gradient terms older than this many ticks (relative to the
+    /// state this agent computes from) are left out of the sum.
+    #[arg(long, default_value_t = 5)]
+    max_terms_age: u64,
     /// Run a scenario that fails validation.
     #[arg(long)]
     allow_infeasible: bool,
@@ -146,7 +150,9 @@ fn run(args: &Args) -> Result<i32, Abort> {
         .handshake(args.startup_timeout)
         .and_then(|()| match node.mode {
             ClockMode::Lockstep => node.lockstep(args.tick_timeout, args.startup_timeout),
-            ClockMode::Realtime => node.realtime(args.tick_timeout, args.startup_timeout),
+            ClockMode::Realtime => {
+                node.realtime(args.tick_timeout, args.startup_timeout, args.max_terms_age)
+            }
         });
     match result {
         Ok(End::Done) => {
@@ -519,6 +525,7 @@ impl AgentNode {
         &mut self,
         tick_timeout: Duration,
         startup_timeout: Duration,
+        max_terms_age: u64,
     ) -> Result<End, Abort> {
         let n = self.ids.len();
         let mut latest: Vec<Option<StateMsg>> = vec![None; n];
@@ -527,6 +534,7 @@ impl AgentNode {
         let period = Duration::from_nanos(self.clock.period_ns);
         let mut next = Instant::now();
         let mut overruns = 0u64;
+        let mut stale_terms = 0u64;
         let started = Instant::now();
         let mut running = false;
         loop {
@@ -550,8 +558,11 @@ impl AgentNode {
                 }
             }
             if let Some(end) = self.poll_world()? {
-                if overruns > 0 {
-                    info!("{}: realtime: {overruns} timer periods overran", self.name);
+                if overruns > 0 || stale_terms > 0 {
+                    info!(
+                        "{}: realtime: {overruns} timer periods overran; {stale_terms} gradient-term messages older than {max_terms_age} ticks left out",
+                        self.name
+                    );
                 }
                 return Ok(end);
             }
@@ -571,7 +582,11 @@ impl AgentNode {
                         .publish(nd::terms_msg(&self.clock, k, self.me, &own))?;
                     let mut all = own;
                     for (m, _) in other_terms.values() {
-                        all.extend(nd::terms_for(m, self.me));
+                        if k.saturating_sub(m.tick) <= max_terms_age {
+                            all.extend(nd::terms_for(m, self.me));
+                        } else {
+                            stale_terms += 1;
+                        }
                     }
                     let u = self.compute_u(&st[self.idx], all, failed);
                     self.wrench_pub

@@ -1,14 +1,510 @@
-//! `formation launch`: the distributed runtime launcher (being written).
-use clap::Args;
+//! `formation launch FILE --out DIR`: the distributed runtime launcher.
+//!
+//! Validates the scenario, then starts `world_node` and one `agent_node` per agent as separate
+//! OS processes (the binaries next to the running `formation` executable), each with its log in
+//! `DIR/logs/<node>.log`, shows the world's progress, and stops every child when the run ends,
+//! when any child fails, and on Ctrl-C / SIGTERM / SIGHUP. No orphans: every child runs in its
+//! own process group (the launcher signals the whole group) and carries
+//! `PR_SET_PDEATHSIG = SIGTERM`, so it is stopped even if the launcher itself is killed.
+//!
+//! Exit status: 0 all specs held; 1 a spec was violated (or the formation did not converge);
+//! 2 bad input; 3 a process failed or was lost; 130 interrupted.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use std::fs::{File, OpenOptions};
+use std::io::{IsTerminal, Read, Seek, SeekFrom, Write};
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicI32, Ordering};
+use std::time::{Duration, Instant};
+
+/// Exit status of `formation launch` when a process failed or was lost.
+pub const EXIT_PROCESS_FAILED: i32 = 3;
+/// Exit status when stopped by a signal.
+pub const EXIT_INTERRUPTED: i32 = 130;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Clock {
+    /// The world waits for every u_i of tick k before stepping; reproducible; as fast as possible.
+    Lockstep,
+    /// The world steps on the wall clock holding the last u_i; agents run on their own timers.
+    Realtime,
+}
+
+impl Clock {
+    fn as_str(self) -> &'static str {
+        match self {
+            Clock::Lockstep => "lockstep",
+            Clock::Realtime => "realtime",
+        }
+    }
+}
 
 /// Arguments of `formation launch`.
 #[derive(Debug, Args)]
 pub struct LaunchArgs {
     /// Scenario file (YAML).
-    pub scenario: std::path::PathBuf,
+    pub scenario: PathBuf,
+    /// Output folder: summary.json, summary.txt, trajectory.csv, logs/ (created if missing).
+    #[arg(long, default_value = "out/launch")]
+    pub out: PathBuf,
+    /// Clock mode.
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    pub clock: Clock,
+    /// DDS domain id for every process (default: ROS_DOMAIN_ID, else 0). Runs on different
+    /// domains do not see each other.
+    #[arg(long)]
+    pub domain: Option<u16>,
+    /// Run even if validation finds errors (e.g. an infeasible formation).
+    #[arg(long)]
+    pub allow_infeasible: bool,
+    /// Seconds the nodes wait at start-up for discovery.
+    #[arg(long, default_value_t = 60.0)]
+    pub startup_timeout: f64,
+    /// Seconds without an awaited message before a process counts as lost.
+    #[arg(long, default_value_t = 10.0)]
+    pub tick_timeout: f64,
+    /// No progress output and no summary table.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Folder holding world_node and agent_node (default: next to this executable).
+    #[arg(long, hide = true)]
+    pub bin_dir: Option<PathBuf>,
+}
+
+static SIGNALLED: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    SIGNALLED.store(sig, Ordering::SeqCst);
+}
+
+fn install_signal_handlers() {
+    unsafe {
+        let mut sa: libc::sigaction = std::mem::zeroed();
+        sa.sa_sigaction = on_signal as *const () as usize;
+        libc::sigemptyset(&mut sa.sa_mask);
+        for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+            libc::sigaction(sig, &sa, std::ptr::null_mut());
+        }
+    }
+}
+
+/// One started node.
+struct Proc {
+    name: String,
+    child: Child,
+    log: PathBuf,
+    status: Option<ExitStatus>,
+}
+
+impl Proc {
+    fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+    fn poll(&mut self) -> Option<ExitStatus> {
+        if self.status.is_none() {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                self.status = Some(st);
+            }
+        }
+        self.status
+    }
+    /// Signals the process group of this child (the child and anything it started).
+    fn signal_group(&self, sig: i32) {
+        if self.status.is_none() {
+            unsafe {
+                libc::kill(-self.pid(), sig);
+            }
+        }
+    }
+}
+
+fn describe(st: &ExitStatus) -> String {
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exited with code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "ended".into(),
+    }
+}
+
+/// The last lines of a log that look like errors (or just the last lines).
+fn log_tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let errors: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("ERROR") || l.contains("panicked"))
+        .collect();
+    let pick: Vec<&str> = if errors.is_empty() {
+        text.lines()
+            .rev()
+            .take(lines)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect()
+    } else {
+        errors.iter().rev().take(lines).rev().copied().collect()
+    };
+    pick.iter()
+        .map(|l| format!("    {l}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn spawn(name: &str, program: &Path, args: &[String], log: &Path, domain: u16) -> Result<Proc> {
+    let file = OpenOptions::new()
+        .create(true)
+        .write(true)
+        .truncate(true)
+        .open(log)
+        .with_context(|| format!("cannot create log {}", log.display()))?;
+    drop(file);
+    // Append mode for both streams, so stdout and stderr interleave without clobbering.
+    let out = OpenOptions::new().append(true).open(log)?;
+    let err = out.try_clone()?;
+    let parent = std::process::id() as libc::pid_t;
+    let mut cmd = Command::new(program);
+    cmd.args(args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(out))
+        .stderr(Stdio::from(err))
+        .process_group(0);
+    unsafe {
+        cmd.pre_exec(move || {
+            // Stopped when the launcher dies, however it dies. (The death signal is tied to
+            // the thread that forked: children are only spawned from the main thread.)
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGTERM as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The launcher may have died before the prctl: then nobody would ever stop us.
+            if libc::getppid() != parent {
+                libc::_exit(EXIT_INTERRUPTED);
+            }
+            Ok(())
+        });
+    }
+    let child = cmd
+        .spawn()
+        .with_context(|| format!("cannot start {}", program.display()))?;
+    Ok(Proc {
+        name: name.to_string(),
+        child,
+        log: log.to_path_buf(),
+        status: None,
+    })
+}
+
+/// SIGTERM to every group still running, then SIGKILL after `grace`; reaps every child.
+fn stop_all(procs: &mut [Proc], grace: Duration) {
+    for p in procs.iter_mut() {
+        if p.poll().is_none() {
+            p.signal_group(libc::SIGTERM);
+        }
+    }
+    let deadline = Instant::now() + grace;
+    while Instant::now() < deadline && procs.iter_mut().any(|p| p.poll().is_none()) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for p in procs.iter_mut() {
+        if p.poll().is_none() {
+            p.signal_group(libc::SIGKILL);
+            if let Ok(st) = p.child.wait() {
+                p.status = Some(st);
+            }
+        }
+        // Anything else left in the group (nothing should be) goes too.
+        unsafe {
+            libc::kill(-p.pid(), libc::SIGKILL);
+        }
+    }
+}
+
+/// Follows the world's log for its `PROGRESS tick ticks t err rate` lines.
+struct Progress {
+    file: Option<File>,
+    pos: u64,
+    partial: String,
+    last: Option<(u64, u64, f64, f64, f64)>,
+}
+
+impl Progress {
+    fn update(&mut self, path: &Path) {
+        if self.file.is_none() {
+            self.file = File::open(path).ok();
+        }
+        let Some(f) = self.file.as_mut() else { return };
+        if f.seek(SeekFrom::Start(self.pos)).is_err() {
+            return;
+        }
+        let mut buf = String::new();
+        if let Ok(n) = f.read_to_string(&mut buf) {
+            self.pos += n as u64;
+        }
+        self.partial.push_str(&buf);
+        while let Some(nl) = self.partial.find('\n') {
+            let line: String = self.partial.drain(..=nl).collect();
+            if let Some(rest) = line.trim().strip_prefix("PROGRESS ") {
+                let v: Vec<&str> = rest.split_whitespace().collect();
+                if v.len() >= 5 {
+                    if let (Ok(a), Ok(b), Ok(c), Ok(d), Ok(e)) = (
+                        v[0].parse(),
+                        v[1].parse(),
+                        v[2].parse(),
+                        v[3].parse(),
+                        v[4].parse(),
+                    ) {
+                        self.last = Some((a, b, c, d, e));
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Runs the distributed system; returns the process exit code.
-pub fn run(_args: LaunchArgs) -> anyhow::Result<i32> {
-    anyhow::bail!("`formation launch` is not built yet")
+pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
+    let Some(s) = crate::load_scenario(&args.scenario, args.allow_infeasible)? else {
+        return Ok(2);
+    };
+    let domain = match args.domain {
+        Some(d) => d,
+        None => match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) if !v.trim().is_empty() => v
+                .trim()
+                .parse()
+                .with_context(|| format!("ROS_DOMAIN_ID={v:?} is not a number"))?,
+            _ => 0,
+        },
+    };
+    if domain > 232 {
+        bail!("domain {domain} is out of range (0..=232)");
+    }
+    let bin_dir = match &args.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .context("cannot locate the formation executable")?
+            .parent()
+            .context("the formation executable has no folder")?
+            .to_path_buf(),
+    };
+    let world_bin = bin_dir.join("world_node");
+    let agent_bin = bin_dir.join("agent_node");
+    for b in [&world_bin, &agent_bin] {
+        if !b.is_file() {
+            bail!(
+                "{} not found (build every binary of the workspace: cargo build --release)",
+                b.display()
+            );
+        }
+    }
+    let logs = args.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    // A summary left from an earlier run in the same folder must not pass for this one.
+    for f in ["summary.json", "summary.txt", "trajectory.csv"] {
+        let _ = std::fs::remove_file(args.out.join(f));
+    }
+    let scenario = std::fs::canonicalize(&args.scenario).unwrap_or_else(|_| args.scenario.clone());
+    let scenario = scenario.display().to_string();
+    let mut common = vec![
+        "--scenario".to_string(),
+        scenario,
+        "--clock".into(),
+        args.clock.as_str().into(),
+        "--domain".into(),
+        domain.to_string(),
+        "--startup-timeout".into(),
+        args.startup_timeout.to_string(),
+        "--tick-timeout".into(),
+        args.tick_timeout.to_string(),
+    ];
+    if args.allow_infeasible {
+        common.push("--allow-infeasible".into());
+    }
+
+    install_signal_handlers();
+    let n = s.agents.len();
+    let mut procs: Vec<Proc> = Vec::with_capacity(n + 1);
+    let started = Instant::now();
+    let mut spawn_all = || -> Result<()> {
+        let mut wargs = common.clone();
+        wargs.extend(["--out".to_string(), args.out.display().to_string()]);
+        procs.push(spawn(
+            "/world",
+            &world_bin,
+            &wargs,
+            &logs.join("world.log"),
+            domain,
+        )?);
+        for a in &s.agents {
+            let mut aargs = common.clone();
+            aargs.extend(["--id".to_string(), a.id.to_string()]);
+            let name = format!("agent_{}", a.id);
+            procs.push(spawn(
+                &format!("/{name}"),
+                &agent_bin,
+                &aargs,
+                &logs.join(format!("{name}.log")),
+                domain,
+            )?);
+        }
+        Ok(())
+    };
+    if let Err(e) = spawn_all() {
+        stop_all(&mut procs, Duration::from_secs(2));
+        return Err(e);
+    }
+    if !args.quiet {
+        let list: Vec<String> = procs
+            .iter()
+            .map(|p| format!("{} (pid {})", p.name, p.pid()))
+            .collect();
+        eprintln!(
+            "launched {} processes on ROS domain {domain}, clock {}: {}",
+            procs.len(),
+            args.clock.as_str(),
+            list.join(", ")
+        );
+        eprintln!("logs in {}", logs.display());
+    }
+
+    let tty = std::io::stderr().is_terminal();
+    let mut progress = Progress {
+        file: None,
+        pos: 0,
+        partial: String::new(),
+        last: None,
+    };
+    let mut last_print = Instant::now();
+    let mut failures: Vec<String> = Vec::new();
+    let mut interrupted = 0;
+    // When something ended that ends the run: give the others a moment to finish on their own.
+    let mut ending: Option<Instant> = None;
+    loop {
+        std::thread::sleep(Duration::from_millis(50));
+        let sig = SIGNALLED.load(Ordering::SeqCst);
+        if sig != 0 {
+            interrupted = sig;
+            break;
+        }
+        let world_status = procs[0].poll();
+        for p in procs.iter_mut().skip(1) {
+            if let Some(st) = p.poll() {
+                let msg = format!("{} {}", p.name, describe(&st));
+                if !st.success()
+                    && !failures
+                        .iter()
+                        .any(|f| f.starts_with(&format!("{} ", p.name)))
+                {
+                    failures.push(msg);
+                    ending.get_or_insert_with(Instant::now);
+                }
+            }
+        }
+        if let Some(st) = world_status {
+            if !st.success() && !failures.iter().any(|f| f.starts_with("/world ")) {
+                failures.insert(0, format!("/world {}", describe(&st)));
+            }
+            ending.get_or_insert_with(Instant::now);
+        }
+        if procs.iter_mut().all(|p| p.poll().is_some()) {
+            break;
+        }
+        if let Some(t) = ending {
+            if t.elapsed() > Duration::from_secs(2) {
+                break;
+            }
+        }
+        if !args.quiet {
+            progress.update(&procs[0].log);
+            let every = if tty {
+                Duration::from_millis(200)
+            } else {
+                Duration::from_secs(2)
+            };
+            if let Some((k, ticks, t, err, rate)) = progress.last {
+                if last_print.elapsed() >= every && ending.is_none() {
+                    last_print = Instant::now();
+                    let line = format!(
+                        "  t = {t:6.2} s  tick {k}/{ticks}  max edge error {err:.2e}  {rate:.0} ticks/s  ({:.1} s)",
+                        started.elapsed().as_secs_f64()
+                    );
+                    if tty {
+                        eprint!("\r{line}   ");
+                    } else {
+                        eprintln!("{line}");
+                    }
+                }
+            }
+        }
+    }
+    if tty && !args.quiet && progress.last.is_some() {
+        eprintln!();
+    }
+    // Children still running now are stopped (a failed peer, a signal, or a straggler).
+    let stragglers: Vec<String> = procs
+        .iter_mut()
+        .filter_map(|p| p.poll().is_none().then(|| p.name.clone()))
+        .collect();
+    stop_all(&mut procs, Duration::from_secs(3));
+    if interrupted != 0 {
+        eprintln!(
+            "interrupted by signal {interrupted}: stopped {} process(es); logs in {}",
+            stragglers.len(),
+            logs.display()
+        );
+        return Ok(EXIT_INTERRUPTED);
+    }
+    let world_ok = procs[0].status.is_some_and(|s| s.success());
+    if world_ok && failures.is_empty() && !stragglers.is_empty() {
+        // The world finished but an agent did not exit on the world's DONE.
+        failures.push(format!(
+            "{} did not exit after the run ended",
+            stragglers.join(", ")
+        ));
+    }
+    if !failures.is_empty() || !world_ok {
+        let mut out = std::io::stderr().lock();
+        let _ = writeln!(out, "distributed run FAILED:");
+        for f in &failures {
+            let _ = writeln!(out, "  {f}");
+        }
+        for p in &procs {
+            if p.status.is_some_and(|s| !s.success()) {
+                let tail = log_tail(&p.log, 4);
+                if !tail.is_empty() {
+                    let _ = writeln!(out, "  {} ({}):\n{tail}", p.name, p.log.display());
+                }
+            }
+        }
+        return Ok(EXIT_PROCESS_FAILED);
+    }
+    let summary_path = args.out.join("summary.json");
+    let text = std::fs::read_to_string(&summary_path)
+        .with_context(|| format!("the world finished but wrote no {}", summary_path.display()))?;
+    let summary: serde_json::Value =
+        serde_json::from_str(&text).context("summary.json is not JSON")?;
+    let held = summary["all_specs_held"].as_bool().unwrap_or(false);
+    if !args.quiet {
+        if let Ok(table) = std::fs::read_to_string(args.out.join("summary.txt")) {
+            println!("{table}");
+        }
+        println!(
+            "distributed run: {} processes, {} ticks in {:.2} s; wrote {}/summary.json, trajectory.csv, logs/",
+            summary["processes"],
+            summary["ticks"],
+            summary["wall_s"].as_f64().unwrap_or(f64::NAN),
+            args.out.display()
+        );
+    }
+    Ok(if held { 0 } else { 1 })
 }

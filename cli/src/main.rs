@@ -3,12 +3,13 @@
 
 mod bench;
 mod launch;
+mod plot;
+mod progress;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use formation_core::summary::RunMeta;
 use formation_core::{sim, validate, Scenario};
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -37,6 +38,8 @@ enum Command {
     Launch(launch::LaunchArgs),
     /// Measure in-process ticks per second (paper scenario and random lattices of N agents).
     Bench(bench::BenchArgs),
+    /// Draw the figures of a finished run (paper Fig. 2-6 and the spec margins) into DIR/figures/.
+    Plot(plot::PlotArgs),
 }
 
 #[derive(Args)]
@@ -66,6 +69,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => simulate(a),
         Command::Launch(a) => launch::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Plot(a) => plot::run(a),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),
@@ -117,29 +121,16 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
-    let progress = !a.quiet && std::io::stderr().is_terminal();
     let start = Instant::now();
-    let mut last = Instant::now();
-    let ticks = s.ticks();
+    let mut bar = progress::RunProgress::new(s.ticks(), a.quiet);
     let w = sim::run(&s, |w| {
-        if progress && last.elapsed().as_millis() >= 200 {
-            last = Instant::now();
+        if bar.due() {
             let err = w.edge_errors().into_iter().fold(0.0, f64::max);
             let (spec, m) = w.monitor().worst.smallest();
-            eprint!(
-                "\r  t = {:6.2} s  tick {}/{}  max edge error {:.2e}  smallest margin {:.3} ({})   ",
-                w.time(),
-                w.tick(),
-                ticks,
-                err,
-                m.value,
-                spec.key()
-            );
+            bar.update(w.tick(), w.time(), err, m.value, spec.key());
         }
     });
-    if progress {
-        eprintln!();
-    }
+    bar.finish();
     let summary = w.summary(RunMeta {
         mode: "in_process".into(),
         clock: "lockstep".into(),
@@ -156,6 +147,7 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
             a.out.display()
         );
     }
+    plot::after_run(&a.out, a.quiet);
     Ok(if summary.all_specs_held { 0 } else { 1 })
 }
 

@@ -25,7 +25,9 @@ use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
     QosProfile, Subscription,
 };
+use std::cell::RefCell;
 use std::collections::{HashMap, HashSet};
+use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
@@ -189,16 +191,43 @@ impl<M: RosMessage> Pub<M> {
     }
 }
 
+/// Which subscriptions the last [`Shell::wait`] saw signalled.
+#[derive(Debug, Default)]
+struct Readiness {
+    /// By poll token.
+    ready: Vec<bool>,
+    /// Drain every subscription, signalled or not (a periodic safety sweep).
+    sweep: bool,
+}
+
 /// A typed subscription on one topic, registered with its [`Shell`]'s poll.
 pub struct Sub<M: RosMessage> {
     inner: Subscription<M>,
     pub topic: String,
+    token: usize,
+    readiness: Rc<RefCell<Readiness>>,
 }
 
 impl<M: RosMessage> Sub<M> {
-    /// Every sample that has arrived, oldest first. Call after each [`Shell::wait`]: the
-    /// wake-ups are edge-triggered.
+    /// Every sample that has arrived, oldest first. Call after each [`Shell::wait`] (the
+    /// wake-ups are edge-triggered). Only a subscription the poll signalled is read, plus all
+    /// of them on a periodic sweep: draining every subscription on every wake-up costs
+    /// O(N^2) reads per agent and tick, which dominated the tick time at 32 agents.
     pub fn take_all(&self) -> Result<Vec<M>> {
+        {
+            let mut r = self.readiness.borrow_mut();
+            let signalled = r.ready.get(self.token).copied().unwrap_or(true);
+            if !(signalled || r.sweep) {
+                return Ok(Vec::new());
+            }
+            if let Some(x) = r.ready.get_mut(self.token) {
+                *x = false;
+            }
+        }
+        self.take_unconditionally()
+    }
+
+    fn take_unconditionally(&self) -> Result<Vec<M>> {
         let mut out = Vec::new();
         loop {
             match self.inner.take() {
@@ -272,6 +301,8 @@ pub struct Shell {
     events: mio1::Events,
     status: rustdds::DomainParticipantStatusListener,
     next_token: usize,
+    readiness: Rc<RefCell<Readiness>>,
+    last_sweep: Instant,
     own_prefix: GuidPrefix,
     lost: Vec<Lost>,
     gone: HashSet<GuidPrefix>,
@@ -311,6 +342,8 @@ impl Shell {
             events: mio1::Events::with_capacity(256),
             status,
             next_token: 1,
+            readiness: Rc::new(RefCell::new(Readiness::default())),
+            last_sweep: Instant::now(),
             own_prefix,
             lost: Vec::new(),
             gone: HashSet::new(),
@@ -369,21 +402,39 @@ impl Shell {
             .registry()
             .register(&mut inner, token, mio1::Interest::READABLE)
             .with_context(|| format!("register subscription {ros_topic}"))?;
+        self.readiness.borrow_mut().ready.push(false);
         Ok(Sub {
             inner,
             topic: ros_topic.to_string(),
+            token: token.0 - 1,
+            readiness: Rc::clone(&self.readiness),
         })
     }
 
     /// Blocks until some subscription may have data, the participant reported a status
     /// change, a signal arrived, or `timeout` passed. Returns whether anything woke it.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool> {
-        match self.poll.poll(&mut self.events, Some(timeout)) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => return Ok(true),
+        let interrupted = match self.poll.poll(&mut self.events, Some(timeout)) {
+            Ok(()) => false,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => true,
             Err(e) => return Err(anyhow!("poll failed: {e}")),
+        };
+        let woke = interrupted || !self.events.is_empty();
+        {
+            let mut r = self.readiness.borrow_mut();
+            for ev in self.events.iter() {
+                if ev.token() != STATUS_TOKEN {
+                    if let Some(x) = r.ready.get_mut(ev.token().0 - 1) {
+                        *x = true;
+                    }
+                }
+            }
+            // A timeout, a signal, or 50 ms since the last sweep: read everything once.
+            r.sweep = !woke || self.last_sweep.elapsed() > Duration::from_millis(50);
+            if r.sweep {
+                self.last_sweep = Instant::now();
+            }
         }
-        let woke = !self.events.is_empty();
         self.drain_status();
         Ok(woke)
     }
@@ -473,7 +524,7 @@ impl TickClock {
     pub fn new(control_period_s: f64) -> Result<TickClock> {
         let ns = control_period_s * 1e9;
         let rounded = ns.round();
-        if !(rounded >= 1.0) || (ns - rounded).abs() > 1e-3 {
+        if rounded.is_nan() || rounded < 1.0 || (ns - rounded).abs() > 1e-3 {
             bail!("control period {control_period_s} s is not a whole number of nanoseconds");
         }
         Ok(TickClock {

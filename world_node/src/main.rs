@@ -15,6 +15,7 @@
 
 use anyhow::{anyhow, Context as _, Result};
 use clap::Parser;
+use formation_core::control;
 use formation_core::summary::RunMeta;
 use formation_core::{AgentId, Scenario, World};
 use formation_msgs::formation_msgs::{AgentState as StateMsg, NodeStatus};
@@ -55,6 +56,11 @@ struct Args {
     /// (realtime) before that agent counts as lost.
     #[arg(long, default_value = "10", value_parser = nd::seconds)]
     tick_timeout: Duration,
+    /// Realtime: the newest u_i of an agent is held for at most this many ticks; an older one
+    /// (the agent is late) is replaced by the fail-safe wrench (gravity compensation and
+    /// damping) until a fresh one arrives.
+    #[arg(long, default_value_t = 5)]
+    max_u_age: u64,
     /// Run a scenario that fails validation.
     #[arg(long)]
     allow_infeasible: bool,
@@ -139,9 +145,12 @@ fn run(args: &Args) -> Result<i32> {
             ClockMode::Lockstep => {
                 node.lockstep(&mut w, args.tick_timeout, args.startup_timeout)?
             }
-            ClockMode::Realtime => {
-                node.realtime(&mut w, args.tick_timeout, args.startup_timeout)?
-            }
+            ClockMode::Realtime => node.realtime(
+                &mut w,
+                args.tick_timeout,
+                args.startup_timeout,
+                args.max_u_age,
+            )?,
         }
         Ok((w, start.elapsed()))
     });
@@ -156,6 +165,7 @@ fn run(args: &Args) -> Result<i32> {
             });
             write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
             write(&args.out.join("trajectory.csv"), &w.trajectory_csv())?;
+            write(&args.out.join("scenario.yaml"), &node.s.to_yaml())?;
             let table = summary.table();
             write(&args.out.join("summary.txt"), &table)?;
             info!(
@@ -416,11 +426,13 @@ impl WorldNode {
                 return Ok(());
             }
             // The first tick also covers the agents' last discovery steps.
+            // One second more than the agents wait for each other's terms: when an agent is lost
+            // the others report it by name first, and the world relays their report.
             let timeout = if k == 0 {
                 startup_timeout
             } else {
                 tick_timeout
-            };
+            } + Duration::from_secs(1);
             let deadline = Instant::now() + timeout;
             u.iter_mut().for_each(|x| *x = None);
             let mut have = 0;
@@ -441,8 +453,10 @@ impl WorldNode {
                             u[i] = Some(nd::wrench_of(&m));
                         } else if tick > k {
                             return Err(Abort::Failed(format!(
-                                "/agent_{} sent u for tick {tick} while the world is at tick {k}",
-                                self.ids[i]
+                                "/agent_{} sent u for tick {tick} while the world is at tick {k}: is another \
+                                 run on ROS domain {}? Every run needs its own ROS_DOMAIN_ID",
+                                self.ids[i],
+                                self.sh.domain_id()
                             )));
                         }
                     }
@@ -475,12 +489,15 @@ impl WorldNode {
     }
 
     /// Realtime: wait for one u from every agent, then step on the wall clock every control
-    /// period holding the last u_i of each agent.
+    /// period holding the newest u_i of each agent (for at most `max_u_age` ticks, then the
+    /// fail-safe wrench). When the world itself falls behind by more than a period it slips
+    /// the clock instead of stepping a burst of ticks with no new inputs.
     fn realtime(
         &mut self,
         w: &mut World,
         tick_timeout: Duration,
         startup_timeout: Duration,
+        max_u_age: u64,
     ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
@@ -516,11 +533,12 @@ impl WorldNode {
         let period = Duration::from_nanos(self.clock.period_ns);
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
-        let mut overruns = 0u64;
-        let mut max_age = 0u64;
+        let mut slips = 0u64;
+        let mut slipped = Duration::ZERO;
+        let mut fail_safe_ticks = vec![0u64; n];
+        let mut deadline = Instant::now() + period;
         while !w.done() {
             let k = w.tick();
-            let deadline = t0 + period * (k as u32 + 1);
             loop {
                 self.check_stop()?;
                 self.take_latest(&mut u, &mut last_new)?;
@@ -540,19 +558,44 @@ impl WorldNode {
                     )));
                 }
             }
-            let uu: Vec<Vector6<f64>> = u.iter().map(|x| x.unwrap().1).collect();
-            for (tick, _) in u.iter().flatten() {
-                max_age = max_age.max(k.saturating_sub(*tick));
-            }
+            let uu: Vec<Vector6<f64>> = u
+                .iter()
+                .enumerate()
+                .map(|(i, x)| {
+                    let (tick, ui) = x.unwrap();
+                    if k.saturating_sub(tick) <= max_u_age {
+                        ui
+                    } else {
+                        fail_safe_ticks[i] += 1;
+                        control::fail_safe(&self.s, self.ids[i], &w.states()[i])
+                    }
+                })
+                .collect();
             w.step(&uu).map_err(|e| anyhow!("{e}"))?;
             self.publish_tick(w)?;
-            if Instant::now() > deadline + period {
-                overruns += 1;
+            deadline += period;
+            let now = Instant::now();
+            if now > deadline {
+                // Behind the wall clock: slip rather than catch up in a burst.
+                slips += 1;
+                slipped += now - deadline;
+                deadline = now + period;
             }
             self.progress(w, t0, &mut last_progress, false);
         }
         self.progress(w, t0, &mut last_progress, true);
-        info!("/world: realtime: {overruns} ticks overran by more than a period; oldest u applied was {max_age} ticks old");
+        info!(
+            "/world: realtime: the world slipped {slips} times ({:.3} s in all) behind the wall clock",
+            slipped.as_secs_f64()
+        );
+        for (i, c) in fail_safe_ticks.iter().enumerate() {
+            if *c > 0 {
+                warn!(
+                    "/world: realtime: /agent_{} was more than {max_u_age} ticks late on {c} ticks (fail-safe wrench applied)",
+                    self.ids[i]
+                );
+            }
+        }
         Ok(())
     }
 

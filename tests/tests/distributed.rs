@@ -1,0 +1,235 @@
+//! The distributed runtime end to end: `formation launch` starts the world and one process per
+//! agent over real DDS (ros2-client / RustDDS), each test inside its own network namespace.
+//!
+//! * the paper's scenario in lockstep converges with all six specs held and every edge error
+//!   below 1e-3, with 5 processes;
+//! * a second scenario (five heterogeneous bodies) likewise;
+//! * a lockstep run reproduces `formation simulate` (in-process, no middleware) bit for bit:
+//!   trajectory.csv is byte-identical, every state, gamma, beta, u and margin of every tick;
+//! * the paper's scenario in realtime at 100 Hz converges.
+
+use formation_tests::*;
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::{Mutex, OnceLock};
+use std::time::Duration;
+
+/// Lockstep runs take a second or two each; run them one at a time so that on a 2-core
+/// machine they do not starve each other (or the realtime test) of CPU.
+static CPU: Mutex<()> = Mutex::new(());
+
+/// One lockstep launch per scenario, shared by the tests that look at it.
+fn lockstep_run(name: &str, cell: &'static OnceLock<PathBuf>) -> PathBuf {
+    cell.get_or_init(|| {
+        let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+        let out = scratch(&format!("launch-{name}"));
+        let o = launch(
+            &config(&format!("{name}.yaml")),
+            &out,
+            &["--quiet"],
+            Duration::from_secs(180),
+        );
+        assert!(
+            o.status.success(),
+            "formation launch {name} failed:\n{}",
+            text(&o)
+        );
+        out
+    })
+    .clone()
+}
+
+static PAPER: OnceLock<PathBuf> = OnceLock::new();
+static HETERO: OnceLock<PathBuf> = OnceLock::new();
+
+fn simulate(name: &str) -> PathBuf {
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let out = scratch(&format!("simulate-{name}"));
+    let o = run_bounded(
+        Command::new(bin("formation"))
+            .arg("simulate")
+            .arg(config(&format!("{name}.yaml")))
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet"),
+        Duration::from_secs(120),
+        "formation simulate",
+    );
+    assert!(
+        o.status.success(),
+        "formation simulate {name} failed:\n{}",
+        text(&o)
+    );
+    out
+}
+
+fn assert_same_trajectory(distributed: &std::path::Path, in_process: &std::path::Path) {
+    let a = std::fs::read_to_string(distributed.join("trajectory.csv")).unwrap();
+    let b = std::fs::read_to_string(in_process.join("trajectory.csv")).unwrap();
+    let (la, lb): (Vec<&str>, Vec<&str>) = (a.lines().collect(), b.lines().collect());
+    assert_eq!(la.len(), lb.len(), "different number of rows");
+    for (k, (x, y)) in la.iter().zip(&lb).enumerate() {
+        assert_eq!(
+            x, y,
+            "row {k} differs (distributed first, in-process second)"
+        );
+    }
+    assert_eq!(a, b);
+}
+
+#[test]
+fn lockstep_paper_converges_with_all_six_specs_held() {
+    let out = lockstep_run("paper", &PAPER);
+    let s = summary(&out);
+    assert_eq!(s["mode"], "distributed");
+    assert_eq!(s["clock"], "lockstep");
+    assert_eq!(s["processes"], 5);
+    assert_eq!(s["scenario"], "paper");
+    assert_eq!(s["ticks"], 3000);
+    assert_converged(&s, 1e-3);
+    for f in [
+        "logs/world.log",
+        "logs/agent_1.log",
+        "logs/agent_4.log",
+        "trajectory.csv",
+        "summary.txt",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn lockstep_paper_reproduces_the_in_process_simulator_bit_for_bit() {
+    let dist = lockstep_run("paper", &PAPER);
+    let sim = simulate("paper");
+    assert_same_trajectory(&dist, &sim);
+    // The summaries agree on everything but how the run was made.
+    let (mut a, mut b) = (summary(&dist), summary(&sim));
+    for s in [&mut a, &mut b] {
+        let o = s.as_object_mut().unwrap();
+        for k in ["mode", "wall_s", "processes"] {
+            o.remove(k);
+        }
+    }
+    assert_eq!(a, b);
+}
+
+#[test]
+fn lockstep_heterogeneous_converges_and_reproduces_the_simulator() {
+    let out = lockstep_run("heterogeneous", &HETERO);
+    let s = summary(&out);
+    assert_eq!(s["mode"], "distributed");
+    assert_eq!(s["processes"], 6);
+    assert_converged(&s, 1e-3);
+    let sim = simulate("heterogeneous");
+    assert_same_trajectory(&out, &sim);
+}
+
+#[test]
+fn realtime_paper_at_100_hz_converges() {
+    // Alone on the CPU: a starved realtime process is late, which is what this mode measures.
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let out = scratch("launch-paper-realtime");
+    let o = launch(
+        &config("paper.yaml"),
+        &out,
+        &["--clock", "realtime", "--quiet"],
+        Duration::from_secs(120),
+    );
+    assert!(o.status.success(), "realtime launch failed:\n{}", text(&o));
+    let s = summary(&out);
+    assert_eq!(s["mode"], "distributed");
+    assert_eq!(s["clock"], "realtime");
+    assert_eq!(s["processes"], 5);
+    assert_converged(&s, 1e-3);
+    // 3000 ticks of 10 ms on the wall clock.
+    let wall = s["wall_s"].as_f64().unwrap();
+    assert!(
+        (29.5..40.0).contains(&wall),
+        "wall time {wall} s for 30 s of realtime"
+    );
+}
+
+#[test]
+fn two_runs_on_different_domains_at_once_do_not_interfere() {
+    // Both in ONE network namespace, with the same topic names (agents 1-4 in both), so they
+    // would mix their samples if the domain were ignored: one run gets --domain, the other
+    // ROS_DOMAIN_ID (which `formation launch` must honour).
+    let sim_paper = simulate("paper");
+    let sim_hetero = simulate("heterogeneous");
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let (a, b) = (scratch("domain-a"), scratch("domain-b"));
+    let script = format!(
+        r#""$B/formation" launch "{pa}" --out "{a}" --domain 11 --quiet 2>"{a}.err" & A=$!
+ROS_DOMAIN_ID=12 "$B/formation" launch "{he}" --out "{b}" 2>"{b}.err" >/dev/null & B2=$!
+wait $A; echo "a_exit=$?"; wait $B2; echo "b_exit=$?""#,
+        pa = config("paper.yaml").display(),
+        he = config("heterogeneous.yaml").display(),
+        a = a.display(),
+        b = b.display()
+    );
+    let o = run_bounded(
+        &mut netns_script(&script),
+        Duration::from_secs(180),
+        "two launches",
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("a_exit=0") && stdout.contains("b_exit=0"),
+        "{}",
+        text(&o)
+    );
+    let b_err = std::fs::read_to_string(format!("{}.err", b.display())).unwrap();
+    assert!(b_err.contains("on ROS domain 12"), "{b_err}");
+    let world_a = std::fs::read_to_string(a.join("logs/world.log")).unwrap();
+    assert!(world_a.contains("domain 11"), "{world_a}");
+    // Neither run saw the other's samples: each reproduces its in-process run exactly.
+    assert_same_trajectory(&a, &sim_paper);
+    assert_same_trajectory(&b, &sim_hetero);
+}
+
+#[test]
+fn a_run_right_after_a_killed_run_on_the_same_domain_is_unaffected() {
+    // SIGKILLed processes stay in the DDS graph for their 50 s lease: their stale endpoints
+    // match the new run's (same topics, same domain) but never answer. The new run must neither
+    // start early on their account nor stall on them, and must compute exactly the same.
+    let sim = simulate("paper");
+    let yaml = std::fs::read_to_string(config("paper.yaml")).unwrap();
+    let (mut long, _) = formation_core::validate::load(&yaml, "paper.yaml").unwrap();
+    long.t_final = 300.0;
+    let dir = scratch("stale-first");
+    let long_path = dir.join("long.yaml");
+    std::fs::write(&long_path, long.to_yaml()).unwrap();
+    let out = scratch("stale-second");
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let script = format!(
+        r#"L="{long}"; D="{dir}"
+for id in 1 2 3 4; do "$B/agent_node" --scenario "$L" --id $id 2>"$D/agent_$id.log" & done
+"$B/world_node" --scenario "$L" --out "$D" >/dev/null 2>"$D/world.log" &
+i=0
+until grep -q PROGRESS "$D/world.log" || [ $i -ge 600 ]; do sleep 0.05; i=$((i+1)); done
+kill -9 $(jobs -p); wait 2>/dev/null
+"$B/formation" launch "{paper}" --out "{out}" --quiet; echo "second_exit=$?""#,
+        long = long_path.display(),
+        dir = dir.display(),
+        paper = config("paper.yaml").display(),
+        out = out.display()
+    );
+    let o = run_bounded(
+        &mut netns_script(&script),
+        Duration::from_secs(120),
+        "killed run, then a new one",
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("second_exit=0"),
+        "{}",
+        text(&o)
+    );
+    let first = std::fs::read_to_string(dir.join("world.log")).unwrap();
+    assert!(
+        first.contains("PROGRESS"),
+        "the first run never ran:\n{first}"
+    );
+    assert_converged(&summary(&out), 1e-3);
+    assert_same_trajectory(&out, &sim);
+}
