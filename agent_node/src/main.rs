@@ -299,6 +299,7 @@ impl AgentNode {
         self.publish_status(NodeStatus::STARTING, 0, "");
         let t0 = Instant::now();
         let mut last_report = Instant::now();
+        let mut last_check = Instant::now() - Duration::from_secs(1);
         loop {
             self.check_stop()?;
             if let Some(end) = self.poll_world()? {
@@ -309,6 +310,18 @@ impl AgentNode {
                     }
                 }));
             }
+            // Reading the discovery database copies every endpoint of every participant: often
+            // at first, then less.
+            let every = if t0.elapsed() < Duration::from_secs(2) {
+                50
+            } else {
+                250
+            };
+            if last_check.elapsed() < Duration::from_millis(every) {
+                self.sh.wait(Duration::from_millis(20))?;
+                continue;
+            }
+            last_check = Instant::now();
             let missing = self.handshake_missing();
             if missing.is_empty() {
                 self.publish_status(NodeStatus::READY, 0, "");

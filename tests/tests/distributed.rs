@@ -204,11 +204,12 @@ fn a_run_right_after_a_killed_run_on_the_same_domain_is_unaffected() {
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
     let script = format!(
         r#"L="{long}"; D="{dir}"
-for id in 1 2 3 4; do "$B/agent_node" --scenario "$L" --id $id 2>"$D/agent_$id.log" & done
-"$B/world_node" --scenario "$L" --out "$D" >/dev/null 2>"$D/world.log" &
+P=""
+for id in 1 2 3 4; do "$B/agent_node" --scenario "$L" --id $id 2>"$D/agent_$id.log" & P="$P $!"; done
+"$B/world_node" --scenario "$L" --out "$D" >/dev/null 2>"$D/world.log" & P="$P $!"
 i=0
 until grep -q PROGRESS "$D/world.log" || [ $i -ge 600 ]; do sleep 0.05; i=$((i+1)); done
-kill -9 $(jobs -p); wait 2>/dev/null
+kill -9 $P; wait 2>/dev/null
 "$B/formation" launch "{paper}" --out "{out}" --quiet; echo "second_exit=$?""#,
         long = long_path.display(),
         dir = dir.display(),
@@ -229,6 +230,10 @@ kill -9 $(jobs -p); wait 2>/dev/null
     assert!(
         first.contains("PROGRESS"),
         "the first run never ran:\n{first}"
+    );
+    assert!(
+        !first.contains("done:"),
+        "the first run was not killed mid-run:\n{first}"
     );
     assert_converged(&summary(&out), 1e-3);
     assert_same_trajectory(&out, &sim);

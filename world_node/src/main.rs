@@ -306,7 +306,14 @@ impl WorldNode {
             self.check_stop()?;
             self.sh.wait(Duration::from_millis(20))?;
             self.poll_agent_status()?;
-            if last_check.elapsed() < Duration::from_millis(50) {
+            // Reading the discovery database copies every endpoint of every participant: often
+            // at first, then less (33 processes polling it every 50 ms slowed start-up).
+            let every = if t0.elapsed() < Duration::from_secs(2) {
+                50
+            } else {
+                250
+            };
+            if last_check.elapsed() < Duration::from_millis(every) {
                 continue;
             }
             last_check = Instant::now();
