@@ -533,7 +533,12 @@ impl AgentNode {
         }
     }
 
-    /// Realtime: every control period (own timer), terms and u from the newest data.
+    /// Realtime: driven by the newest data, with a deadline. As soon as a complete set of
+    /// states of a newer tick k is in, the agent computes and publishes its terms for k; it
+    /// sends u_i(k) once the terms of tick k from every other agent are in, or half a control
+    /// period after the states arrived, whichever comes first, then with the newest terms not
+    /// older than `max_terms_age` ticks. When the whole pipeline fits in the period this gives
+    /// the lockstep numbers; when a message is late the agent still answers on time.
     fn realtime(
         &mut self,
         tick_timeout: Duration,
@@ -545,11 +550,14 @@ impl AgentNode {
         let mut last_state = Instant::now();
         let mut other_terms: HashMap<AgentId, (GradientTerms, Instant)> = HashMap::new();
         let period = Duration::from_nanos(self.clock.period_ns);
-        let mut next = Instant::now();
-        let mut overruns = 0u64;
+        let idle = period.max(Duration::from_millis(1));
+        let mut late_u = 0u64;
         let mut stale_terms = 0u64;
         let started = Instant::now();
         let mut running = false;
+        // The tick whose terms were published and whose u is still owed, with its deadline.
+        let mut pending: Option<(u64, Vec<StateMsg>, Vec<GradientTerm>, bool, Instant)> = None;
+        let mut terms_tick: Option<u64> = None;
         loop {
             self.check_stop()?;
             for (i, sub) in self.state_subs.iter().enumerate() {
@@ -571,40 +579,65 @@ impl AgentNode {
                 }
             }
             if let Some(end) = self.poll_world()? {
-                if overruns > 0 || stale_terms > 0 {
+                if late_u > 0 || stale_terms > 0 {
                     info!(
-                        "{}: realtime: {overruns} timer periods overran; {stale_terms} gradient-term messages older than {max_terms_age} ticks left out",
+                        "{}: realtime: {late_u} ticks answered at the deadline without every agent's terms; {stale_terms} gradient-term messages older than {max_terms_age} ticks left out",
                         self.name
                     );
                 }
                 return Ok(end);
             }
-            let now = Instant::now();
-            if now >= next {
-                next += period;
-                if now > next {
-                    overruns += 1;
-                    next = now + period;
-                }
-                if latest.iter().all(Option::is_some) {
+            // A complete set of states of one newer tick: publish my terms for it at once.
+            let complete = latest.iter().all(Option::is_some)
+                && latest
+                    .iter()
+                    .flatten()
+                    .all(|m| Some(m.tick) == latest[self.idx].as_ref().map(|o| o.tick));
+            if complete {
+                let st: Vec<StateMsg> = latest.iter().flatten().cloned().collect();
+                let k = st[self.idx].tick;
+                if terms_tick.is_none_or(|t| k > t) {
                     running = true;
-                    let st: Vec<StateMsg> = latest.iter().map(|m| m.clone().unwrap()).collect();
-                    let k = st[self.idx].tick;
+                    if let Some((old_k, old_st, old_own, old_failed, _)) = pending.take() {
+                        // a newer tick came before the old one was answered: answer it now
+                        late_u += 1;
+                        self.send_realtime_u(
+                            old_k,
+                            &old_st,
+                            old_own,
+                            old_failed,
+                            &other_terms,
+                            max_terms_age,
+                            &mut stale_terms,
+                        )?;
+                    }
                     let (own, failed) = self.compute_terms(k, &st);
                     self.terms_pub
                         .publish(nd::terms_msg(&self.clock, k, self.me, &own))?;
-                    let mut all = own;
-                    for (m, _) in other_terms.values() {
-                        if k.saturating_sub(m.tick) <= max_terms_age {
-                            all.extend(nd::terms_for(m, self.me));
-                        } else {
-                            stale_terms += 1;
-                        }
+                    terms_tick = Some(k);
+                    pending = Some((k, st, own, failed, Instant::now() + period / 2));
+                }
+            }
+            if let Some((k, _, _, _, deadline)) = &pending {
+                let all_in = self
+                    .terms_subs
+                    .iter()
+                    .all(|(id, _)| other_terms.get(id).is_some_and(|(m, _)| m.tick >= *k));
+                let now = Instant::now();
+                if all_in || now >= *deadline {
+                    if !all_in {
+                        late_u += 1;
                     }
-                    let u = self.compute_u(&st[self.idx], all, failed);
-                    self.wrench_pub
-                        .publish(nd::wrench_msg(&self.clock, k, &u))?;
-                    self.last_tick = k;
+                    let (k, st, own, failed, _) = pending.take().expect("pending tick");
+                    self.send_realtime_u(
+                        k,
+                        &st,
+                        own,
+                        failed,
+                        &other_terms,
+                        max_terms_age,
+                        &mut stale_terms,
+                    )?;
                 }
             }
             let limit = if running {
@@ -632,7 +665,39 @@ impl AgentNode {
                     }
                 }
             }
-            self.sh.wait_until(next)?;
+            let wake = match &pending {
+                Some((_, _, _, _, deadline)) => *deadline,
+                None => Instant::now() + idle,
+            };
+            self.sh.wait_until(wake)?;
         }
+    }
+
+    /// Realtime: sums my own terms and the newest terms of the others addressed to me (not
+    /// older than `max_terms_age` ticks) and publishes u_i for tick k.
+    #[allow(clippy::too_many_arguments)]
+    fn send_realtime_u(
+        &mut self,
+        k: u64,
+        st: &[StateMsg],
+        own: Vec<GradientTerm>,
+        failed: bool,
+        other_terms: &HashMap<AgentId, (GradientTerms, Instant)>,
+        max_terms_age: u64,
+        stale_terms: &mut u64,
+    ) -> Result<(), Abort> {
+        let mut all = own;
+        for (m, _) in other_terms.values() {
+            if k.saturating_sub(m.tick) <= max_terms_age {
+                all.extend(nd::terms_for(m, self.me));
+            } else {
+                *stale_terms += 1;
+            }
+        }
+        let u = self.compute_u(&st[self.idx], all, failed);
+        self.wrench_pub
+            .publish(nd::wrench_msg(&self.clock, k, &u))?;
+        self.last_tick = k;
+        Ok(())
     }
 }
