@@ -556,7 +556,7 @@ impl AgentNode {
         let started = Instant::now();
         let mut running = false;
         // The tick whose terms were published and whose u is still owed, with its deadline.
-        let mut pending: Option<(u64, Vec<StateMsg>, Vec<GradientTerm>, bool, Instant)> = None;
+        let mut pending: Option<Pending> = None;
         let mut terms_tick: Option<u64> = None;
         loop {
             self.check_stop()?;
@@ -598,46 +598,36 @@ impl AgentNode {
                 let k = st[self.idx].tick;
                 if terms_tick.is_none_or(|t| k > t) {
                     running = true;
-                    if let Some((old_k, old_st, old_own, old_failed, _)) = pending.take() {
+                    if let Some(old) = pending.take() {
                         // a newer tick came before the old one was answered: answer it now
                         late_u += 1;
-                        self.send_realtime_u(
-                            old_k,
-                            &old_st,
-                            old_own,
-                            old_failed,
-                            &other_terms,
-                            max_terms_age,
-                            &mut stale_terms,
-                        )?;
+                        self.send_realtime_u(old, &other_terms, max_terms_age, &mut stale_terms)?;
                     }
                     let (own, failed) = self.compute_terms(k, &st);
                     self.terms_pub
                         .publish(nd::terms_msg(&self.clock, k, self.me, &own))?;
                     terms_tick = Some(k);
-                    pending = Some((k, st, own, failed, Instant::now() + period / 2));
+                    pending = Some(Pending {
+                        tick: k,
+                        states: st,
+                        own,
+                        failed,
+                        deadline: Instant::now() + period / 2,
+                    });
                 }
             }
-            if let Some((k, _, _, _, deadline)) = &pending {
+            if let Some(p) = pending.take() {
                 let all_in = self
                     .terms_subs
                     .iter()
-                    .all(|(id, _)| other_terms.get(id).is_some_and(|(m, _)| m.tick >= *k));
-                let now = Instant::now();
-                if all_in || now >= *deadline {
+                    .all(|(id, _)| other_terms.get(id).is_some_and(|(m, _)| m.tick >= p.tick));
+                if all_in || Instant::now() >= p.deadline {
                     if !all_in {
                         late_u += 1;
                     }
-                    let (k, st, own, failed, _) = pending.take().expect("pending tick");
-                    self.send_realtime_u(
-                        k,
-                        &st,
-                        own,
-                        failed,
-                        &other_terms,
-                        max_terms_age,
-                        &mut stale_terms,
-                    )?;
+                    self.send_realtime_u(p, &other_terms, max_terms_age, &mut stale_terms)?;
+                } else {
+                    pending = Some(p);
                 }
             }
             let limit = if running {
@@ -666,7 +656,7 @@ impl AgentNode {
                 }
             }
             let wake = match &pending {
-                Some((_, _, _, _, deadline)) => *deadline,
+                Some(p) => p.deadline,
                 None => Instant::now() + idle,
             };
             self.sh.wait_until(wake)?;
@@ -675,18 +665,15 @@ impl AgentNode {
 
     /// Realtime: sums my own terms and the newest terms of the others addressed to me (not
     /// older than `max_terms_age` ticks) and publishes u_i for tick k.
-    #[allow(clippy::too_many_arguments)]
     fn send_realtime_u(
         &mut self,
-        k: u64,
-        st: &[StateMsg],
-        own: Vec<GradientTerm>,
-        failed: bool,
+        p: Pending,
         other_terms: &HashMap<AgentId, (GradientTerms, Instant)>,
         max_terms_age: u64,
         stale_terms: &mut u64,
     ) -> Result<(), Abort> {
-        let mut all = own;
+        let k = p.tick;
+        let mut all = p.own;
         for (m, _) in other_terms.values() {
             if k.saturating_sub(m.tick) <= max_terms_age {
                 all.extend(nd::terms_for(m, self.me));
@@ -694,10 +681,19 @@ impl AgentNode {
                 *stale_terms += 1;
             }
         }
-        let u = self.compute_u(&st[self.idx], all, failed);
+        let u = self.compute_u(&p.states[self.idx], all, p.failed);
         self.wrench_pub
             .publish(nd::wrench_msg(&self.clock, k, &u))?;
         self.last_tick = k;
         Ok(())
     }
+}
+
+/// Realtime: a tick whose terms were published and whose u is still owed.
+struct Pending {
+    tick: u64,
+    states: Vec<StateMsg>,
+    own: Vec<GradientTerm>,
+    failed: bool,
+    deadline: Instant,
 }

@@ -17,11 +17,22 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn check_accepts_the_paper_and_rejects_the_printed_version() {
-    let ok = formation().args(["check", "config/paper.yaml"]).output().unwrap();
-    assert_eq!(ok.status.code(), Some(0), "{}", String::from_utf8_lossy(&ok.stderr));
+    let ok = formation()
+        .args(["check", "config/paper.yaml"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     assert!(String::from_utf8_lossy(&ok.stdout).contains("OK"));
 
-    let bad = formation().args(["check", "config/paper_as_printed.yaml"]).output().unwrap();
+    let bad = formation()
+        .args(["check", "config/paper_as_printed.yaml"])
+        .output()
+        .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("cycle 2-3-4"), "{err}");
@@ -30,16 +41,24 @@ fn check_accepts_the_paper_and_rejects_the_printed_version() {
 
 #[test]
 fn missing_file_and_bad_yaml_are_clear_errors() {
-    let out = formation().args(["check", "config/nope.yaml"]).output().unwrap();
+    let out = formation()
+        .args(["check", "config/nope.yaml"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("cannot read scenario file config/nope.yaml"), "{err}");
+    assert!(
+        err.contains("cannot read scenario file config/nope.yaml"),
+        "{err}"
+    );
 
     let dir = tmp("bad");
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("typo.yaml");
     let text = std::fs::read_to_string("../config/paper.yaml")
-        .or_else(|_| std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/paper.yaml")))
+        .or_else(|_| {
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/paper.yaml"))
+        })
         .unwrap()
         .replace("t_final:", "t_finale:");
     std::fs::write(&f, text).unwrap();
@@ -58,14 +77,26 @@ fn simulate_writes_summary_and_trajectory_and_exits_by_the_specs() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["mode"], "in_process");
     assert_eq!(summary["scenario"], "paper");
     assert_eq!(summary["ticks"], 3000);
     assert_eq!(summary["all_specs_held"], true);
-    for key in ["formation", "agent_collision", "obstacle_collision", "workspace_boundary", "connectivity", "singularity"] {
+    for key in [
+        "formation",
+        "agent_collision",
+        "obstacle_collision",
+        "workspace_boundary",
+        "connectivity",
+        "singularity",
+    ] {
         assert_eq!(summary["specs"][key]["held"], true, "{key}");
     }
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
@@ -74,18 +105,31 @@ fn simulate_writes_summary_and_trajectory_and_exits_by_the_specs() {
 
     // infeasible without the flag: refused; with it: runs, exit 1 (formation not reached)
     let refused = formation()
-        .args(["simulate", "config/paper_as_printed.yaml", "--quiet", "--out"])
+        .args([
+            "simulate",
+            "config/paper_as_printed.yaml",
+            "--quiet",
+            "--out",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
     assert_eq!(refused.status.code(), Some(2));
     let ran = formation()
-        .args(["simulate", "config/paper_as_printed.yaml", "--allow-infeasible", "--out"])
+        .args([
+            "simulate",
+            "config/paper_as_printed.yaml",
+            "--allow-infeasible",
+            "--out",
+        ])
         .arg(&dir)
         .output()
         .unwrap();
     assert_eq!(ran.status.code(), Some(1));
     let table = String::from_utf8_lossy(&ran.stdout);
-    assert!(table.contains("STALLED") && table.contains("VIOLATED"), "{table}");
+    assert!(
+        table.contains("STALLED") && table.contains("VIOLATED"),
+        "{table}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
