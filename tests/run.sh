@@ -1,8 +1,20 @@
 #!/usr/bin/env bash
-# The project's test command (README): builds every binary, then runs every test of the
-# workspace, the end-to-end tests that start the real processes over DDS included.
+# The project's test command (README): builds every binary, runs every test of the workspace
+# (the end-to-end tests that start the real processes over DDS included), then the Python
+# tests that talk to a run as real ROS 2 Jazzy nodes (rclpy) and read its recordings.
 # The DDS tests run their processes in private network namespaces (`unshare -n`): run as root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --workspace --all-targets
 cargo test --release --workspace
+
+if ! compgen -G "tests/python/test_*.py" >/dev/null; then
+  echo "tests/run.sh: no Python tests in tests/python"
+elif tests/setup_venv.sh; then
+  .venv/bin/python -m pytest -q -rA tests/python
+elif [[ "${CI:-}" == "true" ]]; then
+  echo "tests/run.sh: the Python venv could not be built, and CI must run the Python tests" >&2
+  exit 1
+else
+  echo "SKIPPED: the Python tests (rclpy interop, MCAP read-back): the venv could not be built" >&2
+fi
