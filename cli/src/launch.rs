@@ -506,5 +506,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             args.out.display()
         );
     }
+    // The same figures as `simulate`, drawn from the world's files.
+    crate::plot::after_run(&args.out, args.quiet);
     Ok(if held { 0 } else { 1 })
 }

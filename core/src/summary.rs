@@ -339,7 +339,7 @@ impl Summary {
         }
         let _ = writeln!(
             o,
-            "  singularity           {:>10.4}    {} (max |theta| at t = {:.2} s, {})",
+            "  singularity           {:>10.4}    {} (this is max |theta| [rad], must stay < pi/2; at t = {:.2} s, {})",
             sp.singularity.max_abs_theta,
             ok(sp.singularity.held),
             sp.singularity.t,
