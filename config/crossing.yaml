@@ -2,7 +2,7 @@
 # agents 1 and 2 exchange sides along x, agents 3 and 4 along y, all at the same time.
 # Collision avoidance must act: with the inter-agent barriers switched off
 # (`formation simulate config/crossing.yaml --no-agent-barrier`, an ablation flag) agents 1 and 3
-# collide about 1 s in; with them on, the closest approach stays above 0.85 m.
+# collide 0.53 s in; with them on, the closest approach stays above 0.89 m.
 #
 # The starts are offset sideways by 0.3 m: a perfectly head-on swap is a saddle of the potential
 # (a measure-zero set of initial conditions, Theorem 1's "almost all") and would deadlock.
