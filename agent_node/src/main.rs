@@ -20,10 +20,14 @@ use formation_msgs::geometry_msgs::WrenchStamped;
 use log::{error, info, warn};
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
+use ros_shell::params::ParamStore;
+use ros_shell::ros_args::RosArgs;
 use ros_shell::{qos, Pub, Shell, Sub, TickClock};
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+mod params;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -61,8 +65,13 @@ struct Args {
 fn main() {
     ros_shell::init_logging();
     ros_shell::install_signal_handlers();
-    let args = Args::parse();
-    let code = match run(&args) {
+    // `--ros-args ...` (what `ros2 launch` adds) goes to ros_shell, the rest to clap.
+    let (argv, ros) = nd::command_line();
+    let args = Args::parse_from(argv);
+    let run = ros
+        .map_err(|e| Abort::BadInput(format!("{e:#}")))
+        .and_then(|ros| run(&args, ros));
+    let code = match run {
         Ok(code) => code,
         Err(Abort::BadInput(msg)) => {
             error!("{msg}");
@@ -124,7 +133,7 @@ struct AgentNode {
     sh: Shell,
 }
 
-fn run(args: &Args) -> Result<i32, Abort> {
+fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     let s = nd::load_scenario(&args.scenario, args.allow_infeasible)
         .map_err(|e| Abort::BadInput(format!("{e:#}")))?;
     let Some(idx) = s.index_of(args.id) else {
@@ -141,18 +150,22 @@ fn run(args: &Args) -> Result<i32, Abort> {
         Some(d) => d,
         None => ros_shell::domain_id_from_env().map_err(|e| Abort::BadInput(format!("{e:#}")))?,
     };
-    let mut node = AgentNode::new(s, clock, args.clock, args.id, idx, domain)?;
+    // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
+    let params = params::agent_params(args, &s, idx, domain, &ros)
+        .map_err(|e| Abort::BadInput(format!("{e:#}")))?;
+    let startup_timeout = Duration::from_secs_f64(params.f64("startup_timeout"));
+    let tick_timeout = Duration::from_secs_f64(params.f64("tick_timeout"));
+    let max_terms_age = params.i64("max_terms_age") as u64;
+    let mut node = AgentNode::new(s, clock, args.clock, args.id, idx, domain, ros, params)?;
     info!(
         "{}: scenario {:?}, clock {}, domain {}",
         node.name, node.s.name, node.mode, domain
     );
     let result = node
-        .handshake(args.startup_timeout)
+        .handshake(startup_timeout)
         .and_then(|()| match node.mode {
-            ClockMode::Lockstep => node.lockstep(args.tick_timeout, args.startup_timeout),
-            ClockMode::Realtime => {
-                node.realtime(args.tick_timeout, args.startup_timeout, args.max_terms_age)
-            }
+            ClockMode::Lockstep => node.lockstep(tick_timeout, startup_timeout),
+            ClockMode::Realtime => node.realtime(tick_timeout, startup_timeout, max_terms_age),
         });
     match result {
         Ok(End::Done) => {
@@ -204,6 +217,7 @@ enum Phase {
 }
 
 impl AgentNode {
+    #[allow(clippy::too_many_arguments)]
     fn new(
         s: Scenario,
         clock: TickClock,
@@ -211,9 +225,11 @@ impl AgentNode {
         me: AgentId,
         idx: usize,
         domain: u16,
+        ros: RosArgs,
+        params: ParamStore,
     ) -> Result<AgentNode> {
         let ids: Vec<AgentId> = s.agents.iter().map(|a| a.id).collect();
-        let mut sh = Shell::new(&names::agent_node(me), domain)?;
+        let mut sh = Shell::with_ros_args(&names::agent_node(me), domain, ros, Some(params))?;
         let terms_pub = sh.publisher(&agent_topic(me, names::GRADIENT_TERMS), qos::control())?;
         let wrench_pub = sh.publisher(&agent_topic(me, names::WRENCH), qos::control())?;
         let status_pub = sh.publisher(&agent_topic(me, names::STATUS), qos::control())?;
@@ -234,7 +250,7 @@ impl AgentNode {
             clock,
             mode,
             me,
-            name: format!("/agent_{me}"),
+            name: sh.fully_qualified_name(),
             idx,
             ids,
             sh,
@@ -356,31 +372,33 @@ impl AgentNode {
         let d = self.sh.discovery();
         let n = self.ids.len();
         let mut missing = Vec::new();
+        let r = |t: String| self.sh.resolve(&t);
         for &id in &self.ids {
-            let t = agent_topic(id, names::STATE);
+            let t = r(agent_topic(id, names::STATE));
             if d.writer_count(&t) < 1 {
                 missing.push(format!("writer of {t}"));
             }
             if id != self.me {
-                let t = agent_topic(id, names::GRADIENT_TERMS);
+                let t = r(agent_topic(id, names::GRADIENT_TERMS));
                 if d.writer_count(&t) < 1 {
                     missing.push(format!("writer of {t}"));
                 }
             }
         }
-        let t = agent_topic(self.me, names::GRADIENT_TERMS);
+        let t = r(agent_topic(self.me, names::GRADIENT_TERMS));
         let c = d.reader_count(&t);
         if c < n - 1 {
             missing.push(format!("readers of {t}: {c} of {}", n - 1));
         }
         for leaf in [names::WRENCH, names::STATUS] {
-            let t = agent_topic(self.me, leaf);
+            let t = r(agent_topic(self.me, leaf));
             if d.reader_count(&t) < 1 {
                 missing.push(format!("reader of {t}"));
             }
         }
-        if d.writer_count(names::WORLD_STATUS) < 1 {
-            missing.push(format!("writer of {}", names::WORLD_STATUS));
+        let t = r(names::WORLD_STATUS.to_string());
+        if d.writer_count(&t) < 1 {
+            missing.push(format!("writer of {t}"));
         }
         missing
     }

@@ -72,6 +72,53 @@ pub struct LaunchArgs {
     /// Folder holding world_node and agent_node (default: next to this executable).
     #[arg(long, hide = true)]
     pub bin_dir: Option<PathBuf>,
+    /// Record every topic of the run into FILE (MCAP, ROS 2 CDR; the world node records what it
+    /// publishes and receives; docs/recording.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// A ROS 2 parameter for the nodes, `[NODE:]NAME:=VALUE` (repeatable), passed as
+    /// `--ros-args -p NAME:=VALUE`; NODE is `world`, `agents` or `agent_<id>` (default: every
+    /// node; a node without that parameter ignores it). E.g. `--param world:markers_rate:=2`.
+    #[arg(long = "param", value_name = "[NODE:]NAME:=VALUE")]
+    pub params: Vec<String>,
+}
+
+/// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
+fn ros_params_for(params: &[(Option<String>, String)], name: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for (node, p) in params {
+        let ok = match node.as_deref() {
+            None => true,
+            Some("agents") => name.starts_with("agent_"),
+            Some(n) => n.trim_start_matches('/') == name,
+        };
+        if ok {
+            out.extend(["-p".to_string(), p.clone()]);
+        }
+    }
+    if !out.is_empty() {
+        out.insert(0, "--ros-args".into());
+    }
+    out
+}
+
+/// Splits `--param` values into (node, `NAME:=VALUE`); an error names a malformed one.
+fn parse_params(params: &[String]) -> Result<Vec<(Option<String>, String)>> {
+    let mut out = Vec::new();
+    for p in params {
+        let Some((lhs, _)) = p.split_once(":=") else {
+            bail!("--param {p:?}: expected [NODE:]NAME:=VALUE");
+        };
+        let (node, name, rest) = match lhs.split_once(':') {
+            Some((node, name)) => (Some(node.to_string()), name, &p[node.len() + 1..]),
+            None => (None, lhs, p.as_str()),
+        };
+        if name.is_empty() {
+            bail!("--param {p:?}: empty parameter name");
+        }
+        out.push((node, rest.to_string()));
+    }
+    Ok(out)
 }
 
 static SIGNALLED: AtomicI32 = AtomicI32::new(0);
@@ -313,6 +360,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     for f in ["summary.json", "summary.txt", "trajectory.csv"] {
         let _ = std::fs::remove_file(args.out.join(f));
     }
+    if let Some(r) = &args.record {
+        let _ = std::fs::remove_file(r);
+    }
     let scenario = std::fs::canonicalize(&args.scenario).unwrap_or_else(|_| args.scenario.clone());
     let scenario = scenario.display().to_string();
     let mut common = vec![
@@ -335,9 +385,14 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     let n = s.agents.len();
     let mut procs: Vec<Proc> = Vec::with_capacity(n + 1);
     let started = Instant::now();
+    let ros_params = parse_params(&args.params)?;
     let mut spawn_all = || -> Result<()> {
         let mut wargs = common.clone();
         wargs.extend(["--out".to_string(), args.out.display().to_string()]);
+        if let Some(r) = &args.record {
+            wargs.extend(["--record".to_string(), r.display().to_string()]);
+        }
+        wargs.extend(ros_params_for(&ros_params, "world"));
         procs.push(spawn(
             "/world",
             &world_bin,
@@ -349,6 +404,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             let mut aargs = common.clone();
             aargs.extend(["--id".to_string(), a.id.to_string()]);
             let name = format!("agent_{}", a.id);
+            aargs.extend(ros_params_for(&ros_params, &name));
             procs.push(spawn(
                 &format!("/{name}"),
                 &agent_bin,
@@ -505,8 +561,53 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             summary["wall_s"].as_f64().unwrap_or(f64::NAN),
             args.out.display()
         );
+        if let Some(r) = &args.record {
+            println!("recorded every topic to {}", r.display());
+        }
     }
     // The same figures as `simulate`, drawn from the world's files.
     crate::plot::after_run(&args.out, args.quiet);
     Ok(if held { 0 } else { 1 })
+}
+
+#[cfg(test)]
+mod param_tests {
+    use super::*;
+
+    #[test]
+    fn params_go_to_the_nodes_they_name() {
+        let p = parse_params(&[
+            "use_sim_time:=true".into(),
+            "world:markers_rate:=2.0".into(),
+            "agents:tick_timeout:=5".into(),
+            "agent_2:max_terms_age:=3".into(),
+        ])
+        .unwrap();
+        assert_eq!(
+            ros_params_for(&p, "world"),
+            [
+                "--ros-args",
+                "-p",
+                "use_sim_time:=true",
+                "-p",
+                "markers_rate:=2.0"
+            ]
+        );
+        assert_eq!(
+            ros_params_for(&p, "agent_2"),
+            [
+                "--ros-args",
+                "-p",
+                "use_sim_time:=true",
+                "-p",
+                "tick_timeout:=5",
+                "-p",
+                "max_terms_age:=3"
+            ]
+        );
+        assert!(ros_params_for(&[], "world").is_empty());
+        for bad in ["k=1", "world::=1", ":=1"] {
+            assert!(parse_params(&[bad.into()]).is_err(), "{bad}");
+        }
+    }
 }

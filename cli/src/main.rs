@@ -58,6 +58,10 @@ struct SimulateArgs {
     /// Ablation study: switch the inter-agent collision barriers off.
     #[arg(long, hide = true)]
     no_agent_barrier: bool,
+    /// Record every topic the distributed run would carry (states, odometry, wrenches,
+    /// gradient terms, clock) into FILE (MCAP, ROS 2 CDR; docs/recording.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 /// Exit status: 0 all specs held, 1 a spec was violated or the formation did not converge,
@@ -123,13 +127,23 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
         .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
     let start = Instant::now();
     let mut bar = progress::RunProgress::new(s.ticks(), a.quiet);
-    let w = sim::run(&s, |w| {
+    let on_tick = |w: &formation_core::World| {
         if bar.due() {
             let err = w.edge_errors().into_iter().fold(0.0, f64::max);
             let (spec, m) = w.monitor().worst.smallest();
             bar.update(w.tick(), w.time(), err, m.value, spec.key());
         }
-    });
+    };
+    let (w, recorded) = match &a.record {
+        None => (sim::run(&s, on_tick), None),
+        Some(path) => {
+            use formation_record as rec;
+            let r = rec::Recorder::create(path, &rec::Options::default())?;
+            rec::sim::describe_run(&r, &s, "in_process", "lockstep")?;
+            let w = rec::sim::simulate(&s, &r, on_tick)?;
+            (w, Some((path, r.finish()?)))
+        }
+    };
     bar.finish();
     let summary = w.summary(RunMeta {
         mode: "in_process".into(),
@@ -146,6 +160,9 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
             "wrote {0}/summary.json, {0}/trajectory.csv and {0}/scenario.yaml",
             a.out.display()
         );
+        if let Some((path, stats)) = &recorded {
+            println!("recorded {stats} to {}", path.display());
+        }
     }
     plot::after_run(&a.out, a.quiet);
     Ok(if summary.all_specs_held { 0 } else { 1 })

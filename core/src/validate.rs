@@ -126,11 +126,67 @@ const UNIT: [&str; 6] = ["m", "m", "m", "rad", "rad", "rad"];
 /// Relative tolerance of "physics_step divides control_period" and "t_final is a multiple of
 /// control_period".
 const STEP_REL_TOL: f64 = 1e-9;
+/// The longest run accepted, in control ticks (11.6 days at 100 Hz).
+pub const MAX_TICKS: f64 = 1e8;
+/// Above this estimated trajectory size a warning is given.
+const TRAJECTORY_WARN_BYTES: f64 = 2e9;
+/// Largest scenario file read [bytes]: ample for thousands of agents, and it bounds the
+/// parser's time on hostile input.
+pub const MAX_FILE_BYTES: usize = 16 << 20;
+/// Deepest `[`/`{` nesting accepted before parsing: the YAML parser's time grows faster than
+/// linearly with nesting depth, and a scenario needs 3.
+pub const MAX_FLOW_NESTING: usize = 64;
+
+/// Rejects input that would make the YAML parser slow before it runs.
+fn precheck(text: &str, origin: &str) -> Result<(), ParseError> {
+    let fail = |message: String| {
+        Err(ParseError::Syntax {
+            origin: origin.to_string(),
+            message,
+        })
+    };
+    if text.len() > MAX_FILE_BYTES {
+        return fail(format!(
+            "the file is {} bytes; scenario files are limited to {} bytes",
+            text.len(),
+            MAX_FILE_BYTES
+        ));
+    }
+    let (mut depth, mut line) = (0usize, 1usize);
+    let (mut quote, mut comment) = (None::<char>, false);
+    for c in text.chars() {
+        match c {
+            '\n' => {
+                line += 1;
+                comment = false;
+                continue;
+            }
+            _ if comment => continue,
+            '\'' | '"' if quote == Some(c) => quote = None,
+            '\'' | '"' if quote.is_none() => quote = Some(c),
+            '#' if quote.is_none() => comment = true,
+            '[' | '{' if quote.is_none() => {
+                depth += 1;
+                if depth > MAX_FLOW_NESTING {
+                    return fail(format!(
+                        "line {line}: brackets nested more than {MAX_FLOW_NESTING} deep; a \
+                         scenario needs at most 3"
+                    ));
+                }
+            }
+            ']' | '}' if quote.is_none() => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// Absolute tolerance (scaled by the largest |x_des| component) of the cycle consistency check.
 const CYCLE_TOL: f64 = 1e-9;
 
 /// Parse + resolve + validate in one go; returns the scenario and report, or the parse error.
 pub fn load(text: &str, origin: &str) -> Result<(Scenario, Report), ParseError> {
+    precheck(text, origin)?;
     let file = ScenarioFile::from_yaml(text, origin)?;
     let scenario = file.resolve(origin)?;
     let report = validate(&file, &scenario);
@@ -733,6 +789,34 @@ impl Validator<'_> {
                         num(n * cp)
                     ),
                 );
+            }
+            if ticks > MAX_TICKS {
+                self.error(
+                    "simulation.t_final",
+                    format!(
+                        "t_final = {} s at control_period = {} s is {} ticks; at most {} \
+                         are allowed (split the run, or lengthen the control period)",
+                        num(tf),
+                        num(cp),
+                        num(ticks.round()),
+                        num(MAX_TICKS)
+                    ),
+                );
+            } else {
+                // trajectory.csv keeps 20 numbers per agent and tick
+                let bytes = ticks * (20.0 * self.s.agents.len() as f64 + 6.0) * 8.0;
+                if bytes > TRAJECTORY_WARN_BYTES {
+                    self.warning(
+                        "simulation.t_final",
+                        format!(
+                            "{} ticks of {} agents: the trajectory alone needs about {:.1} GB \
+                             of memory",
+                            num(ticks.round()),
+                            self.s.agents.len(),
+                            bytes / 1e9
+                        ),
+                    );
+                }
             }
         }
     }

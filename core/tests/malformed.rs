@@ -559,3 +559,44 @@ proptest! {
         exercise(&out);
     }
 }
+
+/// Hostile sizes are refused before the YAML parser runs, with the reason.
+#[test]
+fn deep_nesting_huge_files_and_endless_runs_are_refused() {
+    let deep = format!(
+        "name: x\nworkspace: {}1{}\n",
+        "[".repeat(100),
+        "]".repeat(100)
+    );
+    let err = formation_core::validate::load(&deep, "deep.yaml")
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        err,
+        "deep.yaml: line 2: brackets nested more than 64 deep; a scenario needs at most 3"
+    );
+    let huge = "#".repeat(formation_core::validate::MAX_FILE_BYTES + 1);
+    let err = formation_core::validate::load(&huge, "huge.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("huge.yaml: the file is 16777217 bytes"),
+        "{err}"
+    );
+    // brackets inside quotes and comments do not count
+    let path = format!("{}/../config/paper.yaml", env!("CARGO_MANIFEST_DIR"));
+    let paper = std::fs::read_to_string(path).unwrap();
+    let quoted = paper.replace(
+        "name: paper",
+        &format!("name: \"{}\" # {}", "[".repeat(100), "{".repeat(100)),
+    );
+    assert!(formation_core::validate::load(&quoted, "q.yaml").is_ok());
+    let endless = paper.replace("t_final: 30.0", "t_final: 1.0e300");
+    let (_, report) = formation_core::validate::load(&endless, "e.yaml").unwrap();
+    assert!(
+        report
+            .to_string()
+            .contains("error: simulation.t_final: t_final = 1e300 s"),
+        "{report}"
+    );
+}

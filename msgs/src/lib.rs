@@ -29,6 +29,21 @@ pub trait RosMessage:
     }
 }
 
+/// A ROS 2 service type (`PACKAGE/srv/NAME`) with its request and response messages.
+pub trait RosService {
+    /// ROS 2 package, e.g. `"rcl_interfaces"`.
+    const PACKAGE: &'static str;
+    /// Service name inside the package, e.g. `"GetParameters"`.
+    const NAME: &'static str;
+    type Request: Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static;
+    type Response: Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static;
+
+    /// `package/srv/Name`, the form `ros2 service list -t` prints.
+    fn ros_type_name() -> String {
+        format!("{}/srv/{}", Self::PACKAGE, Self::NAME)
+    }
+}
+
 macro_rules! ros_message {
     ($ty:ty, $pkg:literal, $name:literal) => {
         impl $crate::RosMessage for $ty {
@@ -111,6 +126,15 @@ pub mod builtin_interfaces {
             self.sec as f64 + self.nanosec as f64 * 1e-9
         }
     }
+    /// `builtin_interfaces/Duration`
+    #[derive(
+        Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+    )]
+    pub struct Duration {
+        pub sec: i32,
+        pub nanosec: u32,
+    }
+    ros_message!(Duration, "builtin_interfaces", "Duration");
 }
 
 /// `std_msgs`
@@ -125,6 +149,16 @@ pub mod std_msgs {
         pub frame_id: String,
     }
     ros_message!(Header, "std_msgs", "Header");
+
+    /// `std_msgs/ColorRGBA` (components in 0..1).
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ColorRGBA {
+        pub r: f32,
+        pub g: f32,
+        pub b: f32,
+        pub a: f32,
+    }
+    ros_message!(ColorRGBA, "std_msgs", "ColorRGBA");
 }
 
 /// `geometry_msgs`
@@ -186,6 +220,23 @@ pub mod geometry_msgs {
         pub pose: Pose,
     }
     ros_message!(PoseStamped, "geometry_msgs", "PoseStamped");
+
+    /// `geometry_msgs/Transform`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Transform {
+        pub translation: Vector3,
+        pub rotation: Quaternion,
+    }
+    ros_message!(Transform, "geometry_msgs", "Transform");
+
+    /// `geometry_msgs/TransformStamped`: the pose of `child_frame_id` in `header.frame_id`.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct TransformStamped {
+        pub header: Header,
+        pub child_frame_id: String,
+        pub transform: Transform,
+    }
+    ros_message!(TransformStamped, "geometry_msgs", "TransformStamped");
 
     /// `geometry_msgs/Twist`
     #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -276,6 +327,371 @@ pub mod rosgraph_msgs {
         pub clock: Time,
     }
     ros_message!(Clock, "rosgraph_msgs", "Clock");
+}
+
+/// `tf2_msgs`
+pub mod tf2_msgs {
+    use super::geometry_msgs::TransformStamped;
+    use serde::{Deserialize, Serialize};
+
+    /// `tf2_msgs/TFMessage`: what `/tf` carries.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct TFMessage {
+        pub transforms: Vec<TransformStamped>,
+    }
+    ros_message!(TFMessage, "tf2_msgs", "TFMessage");
+}
+
+/// `visualization_msgs` (Jazzy layout: with the texture, UV and mesh-file fields).
+pub mod visualization_msgs {
+    use super::builtin_interfaces::Duration;
+    use super::geometry_msgs::{Point, Pose, Vector3};
+    use super::sensor_msgs::CompressedImage;
+    use super::std_msgs::{ColorRGBA, Header};
+    use serde::{Deserialize, Serialize};
+
+    /// `visualization_msgs/UVCoordinate`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct UVCoordinate {
+        pub u: f32,
+        pub v: f32,
+    }
+    ros_message!(UVCoordinate, "visualization_msgs", "UVCoordinate");
+
+    /// `visualization_msgs/MeshFile`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct MeshFile {
+        pub filename: String,
+        pub data: Vec<u8>,
+    }
+    ros_message!(MeshFile, "visualization_msgs", "MeshFile");
+
+    /// `visualization_msgs/Marker`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Marker {
+        pub header: Header,
+        pub ns: String,
+        pub id: i32,
+        pub r#type: i32,
+        pub action: i32,
+        pub pose: Pose,
+        pub scale: Vector3,
+        pub color: ColorRGBA,
+        pub lifetime: Duration,
+        pub frame_locked: bool,
+        pub points: Vec<Point>,
+        pub colors: Vec<ColorRGBA>,
+        pub texture_resource: String,
+        pub texture: CompressedImage,
+        pub uv_coordinates: Vec<UVCoordinate>,
+        pub text: String,
+        pub mesh_resource: String,
+        pub mesh_file: MeshFile,
+        pub mesh_use_embedded_materials: bool,
+    }
+    ros_message!(Marker, "visualization_msgs", "Marker");
+
+    impl Marker {
+        pub const ARROW: i32 = 0;
+        pub const CUBE: i32 = 1;
+        pub const SPHERE: i32 = 2;
+        pub const CYLINDER: i32 = 3;
+        pub const LINE_STRIP: i32 = 4;
+        pub const LINE_LIST: i32 = 5;
+        pub const TEXT_VIEW_FACING: i32 = 9;
+        pub const ADD: i32 = 0;
+        pub const DELETE: i32 = 2;
+        pub const DELETEALL: i32 = 3;
+    }
+
+    /// `visualization_msgs/MarkerArray`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct MarkerArray {
+        pub markers: Vec<Marker>,
+    }
+    ros_message!(MarkerArray, "visualization_msgs", "MarkerArray");
+}
+
+/// `sensor_msgs` (only what `visualization_msgs/Marker` embeds).
+pub mod sensor_msgs {
+    use super::std_msgs::Header;
+    use serde::{Deserialize, Serialize};
+
+    /// `sensor_msgs/CompressedImage`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct CompressedImage {
+        pub header: Header,
+        pub format: String,
+        pub data: Vec<u8>,
+    }
+    ros_message!(CompressedImage, "sensor_msgs", "CompressedImage");
+}
+
+/// `diagnostic_msgs`
+pub mod diagnostic_msgs {
+    use super::std_msgs::Header;
+    use serde::{Deserialize, Serialize};
+
+    /// `diagnostic_msgs/KeyValue`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct KeyValue {
+        pub key: String,
+        pub value: String,
+    }
+    ros_message!(KeyValue, "diagnostic_msgs", "KeyValue");
+
+    /// `diagnostic_msgs/DiagnosticStatus` (`level` is a ROS `byte`: one octet on the wire).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct DiagnosticStatus {
+        pub level: u8,
+        pub name: String,
+        pub message: String,
+        pub hardware_id: String,
+        pub values: Vec<KeyValue>,
+    }
+    ros_message!(DiagnosticStatus, "diagnostic_msgs", "DiagnosticStatus");
+
+    impl DiagnosticStatus {
+        pub const OK: u8 = 0;
+        pub const WARN: u8 = 1;
+        pub const ERROR: u8 = 2;
+        pub const STALE: u8 = 3;
+    }
+
+    /// `diagnostic_msgs/DiagnosticArray`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct DiagnosticArray {
+        pub header: Header,
+        pub status: Vec<DiagnosticStatus>,
+    }
+    ros_message!(DiagnosticArray, "diagnostic_msgs", "DiagnosticArray");
+}
+
+/// `rcl_interfaces`: the parameter messages and services (every ROS 2 node's
+/// `~/list_parameters`, `~/get_parameters`, ...).
+pub mod rcl_interfaces {
+    use serde::{Deserialize, Serialize};
+
+    /// `rcl_interfaces/ParameterType` constants.
+    pub mod parameter_type {
+        pub const NOT_SET: u8 = 0;
+        pub const BOOL: u8 = 1;
+        pub const INTEGER: u8 = 2;
+        pub const DOUBLE: u8 = 3;
+        pub const STRING: u8 = 4;
+        pub const BYTE_ARRAY: u8 = 5;
+        pub const BOOL_ARRAY: u8 = 6;
+        pub const INTEGER_ARRAY: u8 = 7;
+        pub const DOUBLE_ARRAY: u8 = 8;
+        pub const STRING_ARRAY: u8 = 9;
+
+        /// The name `ros2 param describe` prints for a type.
+        pub fn name(t: u8) -> &'static str {
+            match t {
+                NOT_SET => "not set",
+                BOOL => "boolean",
+                INTEGER => "integer",
+                DOUBLE => "double",
+                STRING => "string",
+                BYTE_ARRAY => "byte array",
+                BOOL_ARRAY => "boolean array",
+                INTEGER_ARRAY => "integer array",
+                DOUBLE_ARRAY => "double array",
+                STRING_ARRAY => "string array",
+                _ => "unknown",
+            }
+        }
+    }
+
+    /// `rcl_interfaces/ParameterValue`: `type` says which field holds the value.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ParameterValue {
+        pub r#type: u8,
+        pub bool_value: bool,
+        pub integer_value: i64,
+        pub double_value: f64,
+        pub string_value: String,
+        pub byte_array_value: Vec<u8>,
+        pub bool_array_value: Vec<bool>,
+        pub integer_array_value: Vec<i64>,
+        pub double_array_value: Vec<f64>,
+        pub string_array_value: Vec<String>,
+    }
+    ros_message!(ParameterValue, "rcl_interfaces", "ParameterValue");
+
+    /// `rcl_interfaces/Parameter`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Parameter {
+        pub name: String,
+        pub value: ParameterValue,
+    }
+    ros_message!(Parameter, "rcl_interfaces", "Parameter");
+
+    /// `rcl_interfaces/FloatingPointRange`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct FloatingPointRange {
+        pub from_value: f64,
+        pub to_value: f64,
+        pub step: f64,
+    }
+    ros_message!(FloatingPointRange, "rcl_interfaces", "FloatingPointRange");
+
+    /// `rcl_interfaces/IntegerRange`
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+    pub struct IntegerRange {
+        pub from_value: i64,
+        pub to_value: i64,
+        pub step: u64,
+    }
+    ros_message!(IntegerRange, "rcl_interfaces", "IntegerRange");
+
+    /// `rcl_interfaces/ParameterDescriptor` (the ranges are bounded sequences `[<=1]`,
+    /// which CDR encodes as plain sequences).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ParameterDescriptor {
+        pub name: String,
+        pub r#type: u8,
+        pub description: String,
+        pub additional_constraints: String,
+        pub read_only: bool,
+        pub dynamic_typing: bool,
+        pub floating_point_range: Vec<FloatingPointRange>,
+        pub integer_range: Vec<IntegerRange>,
+    }
+    ros_message!(ParameterDescriptor, "rcl_interfaces", "ParameterDescriptor");
+
+    /// `rcl_interfaces/SetParametersResult`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SetParametersResult {
+        pub successful: bool,
+        pub reason: String,
+    }
+    ros_message!(SetParametersResult, "rcl_interfaces", "SetParametersResult");
+
+    /// `rcl_interfaces/ListParametersResult`
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ListParametersResult {
+        pub names: Vec<String>,
+        pub prefixes: Vec<String>,
+    }
+    ros_message!(
+        ListParametersResult,
+        "rcl_interfaces",
+        "ListParametersResult"
+    );
+
+    macro_rules! service {
+        ($srv:ident, $name:literal, $req:ident, $resp:ident) => {
+            #[doc = concat!("`rcl_interfaces/srv/", $name, "`")]
+            pub struct $srv;
+            impl $crate::RosService for $srv {
+                const PACKAGE: &'static str = "rcl_interfaces";
+                const NAME: &'static str = $name;
+                type Request = $req;
+                type Response = $resp;
+            }
+        };
+    }
+
+    /// `rcl_interfaces/srv/ListParameters` request (`depth` 0 = recursive).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ListParametersRequest {
+        pub prefixes: Vec<String>,
+        pub depth: u64,
+    }
+    impl ListParametersRequest {
+        pub const DEPTH_RECURSIVE: u64 = 0;
+    }
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct ListParametersResponse {
+        pub result: ListParametersResult,
+    }
+    service!(
+        ListParameters,
+        "ListParameters",
+        ListParametersRequest,
+        ListParametersResponse
+    );
+
+    /// `rcl_interfaces/srv/GetParameters` request.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GetParametersRequest {
+        pub names: Vec<String>,
+    }
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GetParametersResponse {
+        pub values: Vec<ParameterValue>,
+    }
+    service!(
+        GetParameters,
+        "GetParameters",
+        GetParametersRequest,
+        GetParametersResponse
+    );
+
+    /// `rcl_interfaces/srv/GetParameterTypes` request.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GetParameterTypesRequest {
+        pub names: Vec<String>,
+    }
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct GetParameterTypesResponse {
+        pub types: Vec<u8>,
+    }
+    service!(
+        GetParameterTypes,
+        "GetParameterTypes",
+        GetParameterTypesRequest,
+        GetParameterTypesResponse
+    );
+
+    /// `rcl_interfaces/srv/DescribeParameters` request.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct DescribeParametersRequest {
+        pub names: Vec<String>,
+    }
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct DescribeParametersResponse {
+        pub descriptors: Vec<ParameterDescriptor>,
+    }
+    service!(
+        DescribeParameters,
+        "DescribeParameters",
+        DescribeParametersRequest,
+        DescribeParametersResponse
+    );
+
+    /// `rcl_interfaces/srv/SetParameters` request.
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SetParametersRequest {
+        pub parameters: Vec<Parameter>,
+    }
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SetParametersResponse {
+        pub results: Vec<SetParametersResult>,
+    }
+    service!(
+        SetParameters,
+        "SetParameters",
+        SetParametersRequest,
+        SetParametersResponse
+    );
+
+    /// `rcl_interfaces/srv/SetParametersAtomically` request (same as SetParameters').
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SetParametersAtomicallyRequest {
+        pub parameters: Vec<Parameter>,
+    }
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SetParametersAtomicallyResponse {
+        pub result: SetParametersResult,
+    }
+    service!(
+        SetParametersAtomically,
+        "SetParametersAtomically",
+        SetParametersAtomicallyRequest,
+        SetParametersAtomicallyResponse
+    );
 }
 
 /// The custom interface package `formation_msgs` (`msg/*.msg` beside this crate).

@@ -4,7 +4,9 @@
 use formation_msgs::formation_msgs::{AgentState, GradientTerm, GradientTerms, NodeStatus};
 use formation_msgs::schema::fields;
 use formation_msgs::{
-    builtin_interfaces, geometry_msgs as gm, nav_msgs, rosgraph_msgs, std_msgs, RosMessage,
+    builtin_interfaces, diagnostic_msgs as dm, geometry_msgs as gm, nav_msgs,
+    rcl_interfaces as rcl, rosgraph_msgs, sensor_msgs, std_msgs, tf2_msgs,
+    visualization_msgs as vm, RosMessage, RosService,
 };
 use serde::Serialize;
 use std::path::Path;
@@ -44,6 +46,24 @@ fn check<T: Serialize + RosMessage>(value: &T, msg_text: &str) {
         "{}: Rust fields (left) differ from the .msg definition (right)",
         T::ros_type_name()
     );
+}
+
+/// Like [`check`], for a request or response of a service (`part` = "request" / "response").
+fn check_srv_part<T: Serialize>(value: &T, srv: &str, part: &str, text: &str) {
+    let rust = fields(value).unwrap_or_else(|e| panic!("{srv} {part}: {e}"));
+    let msg = parse_msg(text);
+    assert_eq!(
+        rust, msg,
+        "{srv} {part}: Rust fields (left) differ from the .srv definition (right)"
+    );
+}
+
+/// A `.srv` text (`request --- response`) against a service's two Rust types.
+fn check_srv<S: RosService>(req: &S::Request, resp: &S::Response, srv_text: &str) {
+    let (a, b) = srv_text.split_once("---").expect("a .srv has ---");
+    let name = S::ros_type_name();
+    check_srv_part(req, &name, "request", a);
+    check_srv_part(resp, &name, "response", b);
 }
 
 fn pkg_file(name: &str) -> String {
@@ -178,5 +198,193 @@ fn standard_messages_match_ros2_jazzy() {
     check(
         &rosgraph_msgs::Clock::default(),
         "builtin_interfaces/Time clock",
+    );
+}
+
+/// The visualisation, diagnostics and tf types against Jazzy (`byte` written as `uint8`, its
+/// wire form).
+#[test]
+fn visualisation_and_diagnostics_messages_match_ros2_jazzy() {
+    check(
+        &builtin_interfaces::Duration::default(),
+        "int32 sec\nuint32 nanosec",
+    );
+    check(
+        &std_msgs::ColorRGBA::default(),
+        "float32 r\nfloat32 g\nfloat32 b\nfloat32 a",
+    );
+    check(
+        &gm::Transform::default(),
+        "Vector3 translation\nQuaternion rotation",
+    );
+    check(
+        &gm::TransformStamped::default(),
+        "std_msgs/Header header\nstring child_frame_id\nTransform transform",
+    );
+    check(
+        &tf2_msgs::TFMessage {
+            transforms: vec![gm::TransformStamped::default()],
+        },
+        "geometry_msgs/TransformStamped[] transforms",
+    );
+    check(
+        &sensor_msgs::CompressedImage {
+            data: vec![0],
+            ..Default::default()
+        },
+        "std_msgs/Header header\nstring format\nuint8[] data",
+    );
+    check(&vm::UVCoordinate::default(), "float32 u\nfloat32 v");
+    check(
+        &vm::MeshFile {
+            data: vec![0],
+            ..Default::default()
+        },
+        "string filename\nuint8[] data",
+    );
+    let marker = vm::Marker {
+        points: vec![gm::Point::default()],
+        colors: vec![std_msgs::ColorRGBA::default()],
+        uv_coordinates: vec![vm::UVCoordinate::default()],
+        ..Default::default()
+    };
+    check(
+        &marker,
+        "int32 ARROW=0\nint32 DELETEALL=3\n\
+         std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\n\
+         geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\n\
+         builtin_interfaces/Duration lifetime\nbool frame_locked\n\
+         geometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\n\
+         string texture_resource\nsensor_msgs/CompressedImage texture\n\
+         UVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\n\
+         MeshFile mesh_file\nbool mesh_use_embedded_materials",
+    );
+    check(
+        &vm::MarkerArray {
+            markers: vec![marker],
+        },
+        "Marker[] markers",
+    );
+    check(&dm::KeyValue::default(), "string key\nstring value");
+    let status = dm::DiagnosticStatus {
+        values: vec![dm::KeyValue::default()],
+        ..Default::default()
+    };
+    check(
+        &status,
+        "byte OK=0\nuint8 level\nstring name\nstring message\nstring hardware_id\nKeyValue[] values",
+    );
+    check(
+        &dm::DiagnosticArray {
+            header: header(),
+            status: vec![status],
+        },
+        "std_msgs/Header header\nDiagnosticStatus[] status",
+    );
+}
+
+/// The parameter messages and services against Jazzy's `rcl_interfaces`.
+#[test]
+fn parameter_interfaces_match_ros2_jazzy() {
+    let value = rcl::ParameterValue {
+        byte_array_value: vec![0],
+        bool_array_value: vec![false],
+        integer_array_value: vec![0],
+        double_array_value: vec![0.0],
+        string_array_value: vec![String::new()],
+        ..Default::default()
+    };
+    check(
+        &value,
+        "uint8 type\nbool bool_value\nint64 integer_value\nfloat64 double_value\n\
+         string string_value\nuint8[] byte_array_value\nbool[] bool_array_value\n\
+         int64[] integer_array_value\nfloat64[] double_array_value\nstring[] string_array_value",
+    );
+    let param = rcl::Parameter {
+        name: "k".into(),
+        value: value.clone(),
+    };
+    check(&param, "string name\nParameterValue value");
+    check(
+        &rcl::FloatingPointRange::default(),
+        "float64 from_value\nfloat64 to_value\nfloat64 step",
+    );
+    check(
+        &rcl::IntegerRange::default(),
+        "int64 from_value\nint64 to_value\nuint64 step",
+    );
+    let descriptor = rcl::ParameterDescriptor {
+        floating_point_range: vec![rcl::FloatingPointRange::default()],
+        integer_range: vec![rcl::IntegerRange::default()],
+        ..Default::default()
+    };
+    check(
+        &descriptor,
+        "string name\nuint8 type\nstring description\nstring additional_constraints\n\
+         bool read_only false\nbool dynamic_typing false\n\
+         FloatingPointRange[] floating_point_range\nIntegerRange[] integer_range",
+    );
+    let set_result = rcl::SetParametersResult::default();
+    check(&set_result, "bool successful\nstring reason");
+    let names = vec!["k".to_string()];
+    let list_result = rcl::ListParametersResult {
+        names: names.clone(),
+        prefixes: names.clone(),
+    };
+    check(&list_result, "string[] names\nstring[] prefixes");
+    check_srv::<rcl::ListParameters>(
+        &rcl::ListParametersRequest {
+            prefixes: names.clone(),
+            depth: 0,
+        },
+        &rcl::ListParametersResponse {
+            result: list_result,
+        },
+        "uint64 DEPTH_RECURSIVE=0\nstring[] prefixes\nuint64 depth\n---\nListParametersResult result",
+    );
+    check_srv::<rcl::GetParameters>(
+        &rcl::GetParametersRequest {
+            names: names.clone(),
+        },
+        &rcl::GetParametersResponse {
+            values: vec![value],
+        },
+        "string[] names\n---\nParameterValue[] values",
+    );
+    check_srv::<rcl::GetParameterTypes>(
+        &rcl::GetParameterTypesRequest {
+            names: names.clone(),
+        },
+        &rcl::GetParameterTypesResponse { types: vec![3] },
+        "string[] names\n---\nuint8[] types",
+    );
+    check_srv::<rcl::DescribeParameters>(
+        &rcl::DescribeParametersRequest {
+            names: names.clone(),
+        },
+        &rcl::DescribeParametersResponse {
+            descriptors: vec![descriptor],
+        },
+        "string[] names\n---\nParameterDescriptor[] descriptors",
+    );
+    check_srv::<rcl::SetParameters>(
+        &rcl::SetParametersRequest {
+            parameters: vec![param.clone()],
+        },
+        &rcl::SetParametersResponse {
+            results: vec![set_result.clone()],
+        },
+        "Parameter[] parameters\n---\nSetParametersResult[] results",
+    );
+    check_srv::<rcl::SetParametersAtomically>(
+        &rcl::SetParametersAtomicallyRequest {
+            parameters: vec![param],
+        },
+        &rcl::SetParametersAtomicallyResponse { result: set_result },
+        "Parameter[] parameters\n---\nSetParametersResult result",
+    );
+    assert_eq!(
+        rcl::GetParameters::ros_type_name(),
+        "rcl_interfaces/srv/GetParameters"
     );
 }

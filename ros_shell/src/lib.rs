@@ -15,6 +15,9 @@
 //! * Clean shutdown: [`install_signal_handlers`] turns SIGINT/SIGTERM into a flag the loops
 //!   poll, so a node returns from `main` and drops its participant, which tells the other
 //!   participants it is gone instead of leaving a stale entry for the lease time.
+//! * The ROS 2 command line ([`ros_args`]: `--ros-args -r __node:=.. -r __ns:=.. --params-file
+//!   F -p n:=v`, remapping) and ROS 2 parameters with their six services ([`params`]), served
+//!   from [`Shell::wait`], so every loop of a node answers `ros2 param` while it runs.
 
 use anyhow::{anyhow, bail, Context as _, Result};
 use formation_msgs::RosMessage;
@@ -34,6 +37,8 @@ use std::time::{Duration, Instant};
 pub use ros2_client;
 
 pub mod node;
+pub mod params;
+pub mod ros_args;
 
 pub mod qos {
     //! The QoS profiles of every topic. See `docs/distributed.md` ("QoS").
@@ -76,8 +81,14 @@ pub mod qos {
         }
     }
 
-    /// Tool-facing topics (`/agent_<i>/odom`, `/clock`): exactly rclpy's default profile
-    /// (reliable, volatile, keep-last 10).
+    /// The parameter services: `rmw_qos_profile_services_default` (reliable, volatile,
+    /// keep-last 10), what rclpy's and rclcpp's clients use.
+    pub const fn services() -> QosProfile {
+        tools()
+    }
+
+    /// Tool-facing topics (`/agent_<i>/odom`, `/clock`, `/tf`, `/world/markers`,
+    /// `/diagnostics`): exactly rclpy's default profile (reliable, volatile, keep-last 10).
     pub const fn tools() -> QosProfile {
         QosProfile {
             reliability: Reliability::Reliable {
@@ -94,7 +105,9 @@ pub mod qos {
 }
 
 pub mod names {
-    //! Node and topic names.
+    //! Node and topic names. Every topic name is absolute (`/agent_1/state`, `/clock`), so a
+    //! node's namespace (`--ros-args -r __ns:=NS`) moves its node name only, as for any
+    //! absolute name in ROS 2; `-r FROM:=TO` remaps any topic (see [`crate::Shell::resolve`]).
 
     /// Namespace of agent `id`: `/agent_<id>`.
     pub fn agent_ns(id: u32) -> String {
@@ -111,7 +124,11 @@ pub mod names {
     }
     pub const WORLD_NODE: &str = "world";
     pub const WORLD_STATUS: &str = "/world/status";
+    /// `visualization_msgs/MarkerArray` of the world (workspace, obstacles, bodies, edges).
+    pub const MARKERS: &str = "/world/markers";
     pub const CLOCK: &str = "/clock";
+    pub const TF: &str = "/tf";
+    pub const DIAGNOSTICS: &str = "/diagnostics";
     pub const STATE: &str = "state";
     pub const ODOM: &str = "odom";
     pub const WRENCH: &str = "wrench";
@@ -291,10 +308,101 @@ pub struct Lost {
     pub reason: String,
 }
 
+/// Re-announces this participant's ROS 2 graph entry (`ros_discovery_info`) a few times after
+/// start-up and then periodically.
+///
+/// ros2-client publishes a `ParticipantEntitiesInfo` on every endpoint it creates (dozens at
+/// start-up) and never again. rmw_dds_common (rclpy, rclcpp, the `ros2` daemon) reads that
+/// topic with a keep-last-1 history for all participants together, so when several processes
+/// start at once their final samples can overwrite each other before the reader's graph
+/// thread takes them, and a node whose last sample was lost never appears in `ros2 node list`
+/// (seen here: 2 of 8 runs lost `/world` or an agent for good). Re-publishing the complete
+/// entry from a second writer repairs any such loss within the period.
+struct GraphAnnouncer {
+    writer: rustdds::no_key::DataWriter<
+        ros2_client::entities_info::ParticipantEntitiesInfo,
+        rustdds::CDRSerializerAdapter<ros2_client::entities_info::ParticipantEntitiesInfo>,
+    >,
+    next: Instant,
+    sent: u32,
+}
+
+impl GraphAnnouncer {
+    fn new(context: &Context) -> Result<GraphAnnouncer> {
+        use ros2_client::builtin_topics::ros_discovery;
+        let dp = context.domain_participant();
+        let topic = dp
+            .create_topic(
+                ros_discovery::TOPIC_NAME.to_string(),
+                ros_discovery::TYPE_NAME.to_string(),
+                &ros_discovery::QOS_PUB,
+                rustdds::TopicKind::NoKey,
+            )
+            .map_err(|e| anyhow!("ros_discovery_info topic: {e:?}"))?;
+        let writer = dp
+            .create_publisher(&ros_discovery::QOS_PUB)
+            .map_err(|e| anyhow!("ros_discovery_info publisher: {e:?}"))?
+            .create_datawriter_no_key_cdr(&topic, Some(ros_discovery::QOS_PUB.clone()))
+            .map_err(|e| anyhow!("ros_discovery_info writer: {e:?}"))?;
+        Ok(GraphAnnouncer {
+            writer,
+            next: Instant::now() + Duration::from_millis(1000),
+            sent: 0,
+        })
+    }
+
+    /// Publishes when due: 0.3, 0.8, 1.8, 3.8 s after start-up, then every 5 s (plus a
+    /// per-process offset, so that the processes of one run do not announce together).
+    fn tick(&mut self, context: &Context) {
+        if Instant::now() < self.next {
+            return;
+        }
+        let info = context.participant_entities_info();
+        if let Err(e) = self.writer.write(info, None) {
+            log::debug!("ros_discovery_info re-announce failed: {e:?}");
+        }
+        self.sent += 1;
+        let jitter = Duration::from_millis(37 * (std::process::id() as u64 % 16));
+        let wait = match self.sent {
+            1 => Duration::from_secs(1) + jitter,
+            _ => Duration::from_secs(3) + jitter,
+        };
+        self.next = Instant::now() + wait;
+    }
+}
+
 const STATUS_TOKEN: mio1::Token = mio1::Token(0);
 
-/// One process's ROS 2 presence: participant, node, poll.
+/// The parameter services and the graph re-announcer are created this long after the node,
+/// by [`Shell::wait`], not with the node's other endpoints.
+///
+/// Found with rclpy 7.1.6 / Fast DDS 2.14 beside a run (docs/ros2.md, "Known issue"): every
+/// endpoint a RustDDS participant creates in its start-up burst raises the odds that Fast DDS
+/// acknowledges that participant's SEDP announcements yet never lists its endpoints, so the
+/// node is missing from `ros2 node list` and its topics from `ros2 topic info` for the whole
+/// run (0 of 8 runs with the 28 endpoints of the world before parameters, 3 of 8 with the 12
+/// parameter-service endpoints added). The protocol endpoints come first; the 13 endpoints
+/// that only serve tools are announced on their own, after the burst.
+pub const LATE_ENDPOINTS_AFTER: Duration = Duration::from_millis(1000);
+
+struct Late {
+    at: Instant,
+    serve_params: bool,
+}
+/// Poll tokens of the six parameter services (subscriptions count up from 1).
+const PARAM_TOKEN: usize = 1 << 30;
+
+/// One process's ROS 2 presence: participant, node, poll, parameters.
 pub struct Shell {
+    /// First field: the servers go before the node and participant they were made from.
+    param_server: Option<params::server::ParamServer>,
+    /// The node's parameters (served by [`Shell::wait`]).
+    pub params: params::ParamStore,
+    ros: ros_args::RosArgs,
+    default_name: String,
+    graph: Option<GraphAnnouncer>,
+    /// The endpoints created a moment after start-up (see [`LATE_ENDPOINTS_AFTER`]).
+    late: Option<Late>,
     pub context: Context,
     pub node: Node,
     poll: mio1::Poll,
@@ -309,14 +417,30 @@ pub struct Shell {
 }
 
 impl Shell {
-    /// A participant on `domain` and a node `/<base_name>` (root namespace).
+    /// A participant on `domain` and a node `/<base_name>` (root namespace), without
+    /// parameter services.
     pub fn new(base_name: &str, domain: u16) -> Result<Shell> {
+        Shell::with_ros_args(base_name, domain, ros_args::RosArgs::default(), None)
+    }
+
+    /// A participant on `domain` and a node named by the ROS arguments (`__node`, default
+    /// `default_name`; `__ns`, default `/`), whose topic names they resolve; with `params`,
+    /// the node also serves them (`~/list_parameters`, ...).
+    pub fn with_ros_args(
+        default_name: &str,
+        domain: u16,
+        ros: ros_args::RosArgs,
+        params: Option<params::ParamStore>,
+    ) -> Result<Shell> {
         let context = Context::with_options(ContextOptions::new().domain_id(domain))
             .map_err(|e| anyhow!("cannot create the DDS participant on domain {domain}: {e:?}"))?;
-        let node_name = NodeName::new("/", base_name)
-            .map_err(|e| anyhow!("bad node name {base_name:?}: {e:?}"))?;
-        // No parameter services yet (they need the Spinner, see the crate docs); rosout on,
-        // like rclpy.
+        let base_name = ros.node_name(default_name);
+        let ns = ros.namespace();
+        let fqn = ros.fully_qualified_name(default_name);
+        let node_name =
+            NodeName::new(&ns, &base_name).map_err(|e| anyhow!("bad node name {fqn:?}: {e:?}"))?;
+        // ros2-client's parameter services need its Spinner (see the crate docs): ours are in
+        // `params`. rosout on, like rclpy.
         let node = context
             .new_node(
                 node_name,
@@ -324,8 +448,10 @@ impl Shell {
                     .enable_rosout(true)
                     .start_parameter_services(false),
             )
-            .map_err(|e| anyhow!("cannot create node /{base_name}: {e:?}"))?;
+            .map_err(|e| anyhow!("cannot create node {fqn}: {e:?}"))?;
         let poll = mio1::Poll::new().context("mio poll")?;
+        let serve_params = params.is_some();
+        let params = params.unwrap_or_else(|| params::ParamStore::new(&fqn));
         let mut status = context.domain_participant().status_listener();
         poll.registry()
             .register(
@@ -336,6 +462,15 @@ impl Shell {
             .context("register the participant status listener")?;
         let own_prefix = prefix_of(&context.domain_participant().guid());
         Ok(Shell {
+            param_server: None,
+            params,
+            ros,
+            default_name: default_name.to_string(),
+            graph: None,
+            late: Some(Late {
+                at: Instant::now() + LATE_ENDPOINTS_AFTER,
+                serve_params,
+            }),
             context,
             node,
             poll,
@@ -348,6 +483,51 @@ impl Shell {
             lost: Vec::new(),
             gone: HashSet::new(),
         })
+    }
+
+    /// The final name of a topic for this node: namespace, `~`, remapping (see
+    /// [`ros_args::RosArgs::resolve`]). Every endpoint and discovery count uses it.
+    pub fn resolve(&self, name: &str) -> String {
+        self.ros.resolve(&self.default_name, name)
+    }
+
+    /// `/ns/name` of this node.
+    pub fn fully_qualified_name(&self) -> String {
+        self.ros.fully_qualified_name(&self.default_name)
+    }
+
+    /// Creates the parameter services and the graph re-announcer once it is time (see
+    /// [`LATE_ENDPOINTS_AFTER`]); a failure is logged, and the node runs without them.
+    fn create_late_endpoints(&mut self) {
+        let due = self.late.as_ref().is_some_and(|l| Instant::now() >= l.at);
+        if !due {
+            return;
+        }
+        let late = self.late.take().unwrap();
+        let fqn = self.fully_qualified_name();
+        if late.serve_params {
+            match params::server::ParamServer::new(
+                &mut self.node,
+                &fqn,
+                self.poll.registry(),
+                PARAM_TOKEN,
+            ) {
+                Ok(srv) => self.param_server = Some(srv),
+                Err(e) => log::warn!("{fqn}: no parameter services: {e:#}"),
+            }
+        }
+        match GraphAnnouncer::new(&self.context) {
+            Ok(g) => self.graph = Some(g),
+            Err(e) => log::warn!("{fqn}: no ros_discovery_info re-announcer: {e:#}"),
+        }
+    }
+
+    /// Answers pending parameter requests (also done by every [`Shell::wait`]).
+    pub fn serve_parameters(&mut self) -> usize {
+        match &self.param_server {
+            Some(srv) => srv.serve(&mut self.params),
+            None => 0,
+        }
     }
 
     /// Domain id in use.
@@ -372,8 +552,9 @@ impl Shell {
             .map_err(|e| anyhow!("cannot create topic {ros_topic}: {e:?}"))
     }
 
-    /// A publisher on an absolute ROS topic name.
-    pub fn publisher<M: RosMessage>(&mut self, ros_topic: &str, qos: QosProfile) -> Result<Pub<M>> {
+    /// A publisher on a ROS topic (resolved with [`Shell::resolve`]).
+    pub fn publisher<M: RosMessage>(&mut self, name: &str, qos: QosProfile) -> Result<Pub<M>> {
+        let ros_topic = &self.resolve(name);
         let topic = self.topic::<M>(ros_topic, &qos)?;
         let inner = self
             .node
@@ -385,12 +566,10 @@ impl Shell {
         })
     }
 
-    /// A subscription on an absolute ROS topic name, woken by [`Shell::wait`].
-    pub fn subscription<M: RosMessage>(
-        &mut self,
-        ros_topic: &str,
-        qos: QosProfile,
-    ) -> Result<Sub<M>> {
+    /// A subscription on a ROS topic (resolved with [`Shell::resolve`]), woken by
+    /// [`Shell::wait`].
+    pub fn subscription<M: RosMessage>(&mut self, name: &str, qos: QosProfile) -> Result<Sub<M>> {
+        let ros_topic = &self.resolve(name);
         let topic = self.topic::<M>(ros_topic, &qos)?;
         let mut inner = self
             .node
@@ -413,6 +592,7 @@ impl Shell {
 
     /// Blocks until some subscription may have data, the participant reported a status
     /// change, a signal arrived, or `timeout` passed. Returns whether anything woke it.
+    /// Parameter requests that arrived are answered before it returns.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool> {
         let interrupted = match self.poll.poll(&mut self.events, Some(timeout)) {
             Ok(()) => false,
@@ -420,10 +600,13 @@ impl Shell {
             Err(e) => return Err(anyhow!("poll failed: {e}")),
         };
         let woke = interrupted || !self.events.is_empty();
+        let mut param_requests = false;
         {
             let mut r = self.readiness.borrow_mut();
             for ev in self.events.iter() {
-                if ev.token() != STATUS_TOKEN {
+                if ev.token().0 >= PARAM_TOKEN {
+                    param_requests = true;
+                } else if ev.token() != STATUS_TOKEN {
                     if let Some(x) = r.ready.get_mut(ev.token().0 - 1) {
                         *x = true;
                     }
@@ -433,9 +616,17 @@ impl Shell {
             r.sweep = !woke || self.last_sweep.elapsed() > Duration::from_millis(50);
             if r.sweep {
                 self.last_sweep = Instant::now();
+                param_requests = true;
             }
         }
         self.drain_status();
+        self.create_late_endpoints();
+        if param_requests {
+            self.serve_parameters();
+        }
+        if let Some(g) = self.graph.as_mut() {
+            g.tick(&self.context);
+        }
         Ok(woke)
     }
 

@@ -194,3 +194,95 @@ pub fn seconds(s: &str) -> Result<std::time::Duration, String> {
     }
     Ok(std::time::Duration::from_secs_f64(v))
 }
+
+/// The parameters every node has: `use_sim_time`, what it runs (`scenario`, `scenario_name`,
+/// `clock`, `domain_id`) and the scenario's timing and controller constants. The timeouts
+/// are node-specific (see each node).
+pub fn declare_common_params(
+    store: &mut crate::params::ParamStore,
+    scenario_path: &Path,
+    s: &Scenario,
+    clock: ClockMode,
+    domain: u16,
+) {
+    use crate::params::{use_sim_time, Param, Value};
+    store.declare(use_sim_time());
+    store.declare(Param::scenario(
+        "scenario",
+        Value::String(scenario_path.display().to_string()),
+        "The scenario file this node runs (--scenario)",
+    ));
+    store.declare(Param::scenario(
+        "scenario_name",
+        Value::String(s.name.clone()),
+        "The scenario's name",
+    ));
+    store.declare(Param::scenario(
+        "clock",
+        Value::String(clock.as_str().into()),
+        "Clock mode of the run (--clock): lockstep | realtime",
+    ));
+    store.declare(Param::scenario(
+        "domain_id",
+        Value::Integer(domain.into()),
+        "DDS domain of the run (--domain or ROS_DOMAIN_ID)",
+    ));
+    store.declare(Param::scenario(
+        "control_period",
+        Value::Double(s.control_period),
+        "Control period [s] (simulation.control_period)",
+    ));
+    store.declare(Param::scenario(
+        "control_rate",
+        Value::Double(1.0 / s.control_period),
+        "Control rate [Hz] = 1 / control_period",
+    ));
+    store.declare(Param::scenario(
+        "kappa",
+        Value::Double(s.kappa),
+        "Exponent kappa of the navigation function (controller.kappa)",
+    ));
+    store.declare(Param::scenario(
+        "gravity",
+        Value::Double(s.gravity),
+        "Gravity [m/s^2] (simulation.gravity)",
+    ));
+}
+
+/// A timeout parameter [s] seeded from its flag.
+pub fn timeout_param(name: &str, value: std::time::Duration, what: &str) -> crate::params::Param {
+    crate::params::Param::startup(
+        name,
+        crate::params::Value::Double(value.as_secs_f64()),
+        what,
+    )
+    .range(0.001, 86_400.0)
+}
+
+/// The ROS arguments of this process (`--ros-args ...` of `std::env::args`), and the
+/// arguments for clap.
+pub fn command_line() -> (Vec<std::ffi::OsString>, Result<crate::ros_args::RosArgs>) {
+    let (app, ros) = crate::ros_args::split(std::env::args_os());
+    (app, crate::ros_args::RosArgs::parse(&ros))
+}
+
+/// Applies the ROS arguments' parameter overrides for node `fqn` (logging the ignored ones).
+pub fn apply_overrides(
+    store: &mut crate::params::ParamStore,
+    ros: &crate::ros_args::RosArgs,
+) -> Result<()> {
+    let fqn = store.node().to_string();
+    let overrides = ros.overrides(&fqn)?;
+    let ignored = store
+        .apply_overrides(&overrides)
+        .map_err(|e| anyhow!("{e}"))?;
+    for i in ignored {
+        log::warn!("{i}");
+    }
+    for o in &overrides {
+        if let Some(v) = store.get(&o.name) {
+            log::info!("{fqn}: parameter {} = {v} ({})", o.name, o.source);
+        }
+    }
+    Ok(())
+}

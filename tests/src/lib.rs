@@ -6,6 +6,7 @@
 //! concurrent test runs, and other DDS programs on the machine, cannot see each other. That
 //! needs root (CI runs as root).
 
+pub mod netns;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};

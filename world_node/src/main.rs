@@ -26,10 +26,16 @@ use log::{error, info, warn};
 use nalgebra::Vector6;
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
+use ros_shell::params::ParamStore;
+use ros_shell::ros_args::RosArgs;
 use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+mod params;
+mod viz;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -64,13 +70,21 @@ struct Args {
     /// Run a scenario that fails validation.
     #[arg(long)]
     allow_infeasible: bool,
+    /// Record every topic of the run into this MCAP file (docs/recording.md).
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 fn main() {
     ros_shell::init_logging();
     ros_shell::install_signal_handlers();
-    let args = Args::parse();
-    let code = match run(&args) {
+    // `--ros-args ...` (what `ros2 launch` adds) goes to ros_shell, the rest to clap.
+    let (argv, ros) = nd::command_line();
+    let args = Args::parse_from(argv);
+    let run = ros
+        .map_err(|e| anyhow::Error::new(BadInput(format!("{e:#}"))))
+        .and_then(|ros| run(&args, ros));
+    let code = match run {
         Ok(code) => code,
         Err(e) => {
             error!("{e:#}");
@@ -114,11 +128,15 @@ struct WorldNode {
     agent_status: Vec<Option<NodeStatus>>,
     /// Remote participant -> node name, learnt from who writes which topic.
     participants: HashMap<GuidPrefix, String>,
+    /// `--record`: the MCAP recorder (and its gradient-term subscriptions).
+    rec: Option<formation_record::node::WorldRecorder>,
+    /// `/tf`, `/world/markers`, `/diagnostics`.
+    viz: RefCell<viz::Viz>,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
 
-fn run(args: &Args) -> Result<i32> {
+fn run(args: &Args, ros: RosArgs) -> Result<i32> {
     let s = nd::load_scenario(&args.scenario, args.allow_infeasible)
         .map_err(|e| BadInput(format!("{e:#}")))?;
     let clock = TickClock::new(s.control_period).map_err(|e| BadInput(format!("{e:#}")))?;
@@ -128,7 +146,19 @@ fn run(args: &Args) -> Result<i32> {
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
-    let mut node = WorldNode::new(s, clock, args.clock, domain)?;
+    // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
+    let params =
+        params::world_params(args, &s, domain, &ros).map_err(|e| BadInput(format!("{e:#}")))?;
+    let startup_timeout = Duration::from_secs_f64(params.f64("startup_timeout"));
+    let tick_timeout = Duration::from_secs_f64(params.f64("tick_timeout"));
+    let max_u_age = params.i64("max_u_age") as u64;
+    let start_delay = Duration::from_secs_f64(params.f64("start_delay"));
+    let mut node = WorldNode::new(s, clock, args.clock, domain, ros, params)?;
+    if let Some(path) = &args.record {
+        let rec =
+            formation_record::node::WorldRecorder::open(path, &node.s, args.clock, &mut node.sh)?;
+        node.rec = Some(rec);
+    }
     info!(
         "/world: scenario {:?}, {} agents, {} ticks of {} s, clock {}, domain {}",
         node.s.name,
@@ -138,24 +168,23 @@ fn run(args: &Args) -> Result<i32> {
         args.clock,
         domain
     );
-    let result = node.handshake(args.startup_timeout).and_then(|()| {
+    let result = node.handshake(startup_timeout).and_then(|()| {
+        node.hold(start_delay)?;
         let mut w = World::new(&node.s);
         let start = Instant::now();
         match args.clock {
-            ClockMode::Lockstep => {
-                node.lockstep(&mut w, args.tick_timeout, args.startup_timeout)?
+            ClockMode::Lockstep => node.lockstep(&mut w, tick_timeout, startup_timeout)?,
+            ClockMode::Realtime => {
+                node.realtime(&mut w, tick_timeout, startup_timeout, max_u_age)?
             }
-            ClockMode::Realtime => node.realtime(
-                &mut w,
-                args.tick_timeout,
-                args.startup_timeout,
-                args.max_u_age,
-            )?,
         }
         Ok((w, start.elapsed()))
     });
     match result {
         Ok((w, wall)) => {
+            if let Some(rec) = &node.rec {
+                rec.complete_terms(&mut node.sh, args.clock, Duration::from_secs(2));
+            }
             let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
             let summary = w.summary(RunMeta {
                 mode: "distributed".into(),
@@ -176,12 +205,26 @@ fn run(args: &Args) -> Result<i32> {
                 1e3 / ticks_per_s,
                 summary.all_specs_held
             );
+            {
+                let v = node.viz.borrow();
+                info!(
+                    "/world: tools: {} /tf, {} /world/markers, {} /diagnostics messages; {:.3} s building and publishing them ({:.1} us per tick)",
+                    v.counts[0],
+                    v.counts[1],
+                    v.counts[2],
+                    v.spent.as_secs_f64(),
+                    1e6 * v.spent.as_secs_f64() / (w.tick().max(1) as f64)
+                );
+            }
             println!("{table}");
             node.finish(
                 w.tick(),
                 NodeStatus::DONE,
                 format!("done; all_specs_held={}", summary.all_specs_held),
             );
+            if let Some(rec) = node.rec.take() {
+                rec.finish()?;
+            }
             Ok(exit::OK)
         }
         Err(Abort::Interrupted(sig)) => {
@@ -209,9 +252,16 @@ impl From<anyhow::Error> for Abort {
 }
 
 impl WorldNode {
-    fn new(s: Scenario, clock: TickClock, mode: ClockMode, domain: u16) -> Result<WorldNode> {
+    fn new(
+        s: Scenario,
+        clock: TickClock,
+        mode: ClockMode,
+        domain: u16,
+        ros: RosArgs,
+        params: ParamStore,
+    ) -> Result<WorldNode> {
         let ids: Vec<AgentId> = s.agents.iter().map(|a| a.id).collect();
-        let mut sh = Shell::new(names::WORLD_NODE, domain)?;
+        let mut sh = Shell::with_ros_args(names::WORLD_NODE, domain, ros, Some(params))?;
         let mut state_pubs = Vec::new();
         let mut odom_pubs = Vec::new();
         let mut wrench_subs = Vec::new();
@@ -224,6 +274,7 @@ impl WorldNode {
         }
         let clock_pub = sh.publisher(names::CLOCK, qos::tools())?;
         let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
+        let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
         Ok(WorldNode {
             s,
@@ -239,11 +290,16 @@ impl WorldNode {
             status_subs,
             agent_status: vec![None; n],
             participants: HashMap::new(),
+            rec: None,
+            viz,
         })
     }
 
     fn publish_status(&self, state: u8, tick: u64, message: impl Into<String>) {
         let m = nd::status_msg(&self.clock, "/world", 0, state, tick, message);
+        if let Some(rec) = &self.rec {
+            rec.put(names::WORLD_STATUS, &m, m.header.stamp);
+        }
         if let Err(e) = self.status_pub.publish(m) {
             warn!("{e:#}");
         }
@@ -260,6 +316,9 @@ impl WorldNode {
     fn poll_agent_status(&mut self) -> Result<(), Abort> {
         for (i, sub) in self.status_subs.iter().enumerate() {
             for m in sub.take_all()? {
+                if let Some(rec) = &self.rec {
+                    rec.put(&sub.topic, &m, m.header.stamp);
+                }
                 let failed = (m.state == NodeStatus::FAILED)
                     .then(|| format!("{} failed: {}", m.node, m.message));
                 self.agent_status[i] = Some(m);
@@ -275,7 +334,7 @@ impl WorldNode {
     fn learn_participants(&mut self) {
         let d = self.sh.discovery();
         for &id in &self.ids {
-            for p in d.writer_participants(&agent_topic(id, names::WRENCH)) {
+            for p in d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH))) {
                 self.participants.insert(p, format!("/agent_{id}"));
             }
         }
@@ -340,6 +399,27 @@ impl WorldNode {
         }
     }
 
+    /// `start_delay`: after the handshake, waits this long before tick 0 (time for tools such
+    /// as `ros2 topic echo` to discover the run), still watching the agents.
+    fn hold(&mut self, delay: Duration) -> Result<(), Abort> {
+        if delay.is_zero() {
+            return Ok(());
+        }
+        info!(
+            "/world: start_delay: tick 0 in {:.1} s",
+            delay.as_secs_f64()
+        );
+        let until = Instant::now() + delay;
+        while Instant::now() < until {
+            self.check_stop()?;
+            self.poll_agent_status()?;
+            self.check_lost("before tick 0")?;
+            self.sh
+                .wait_until(until.min(Instant::now() + Duration::from_millis(50)))?;
+        }
+        Ok(())
+    }
+
     /// What the handshake still waits for, by name.
     fn handshake_missing(&self, n: usize) -> Vec<String> {
         let d = self.sh.discovery();
@@ -361,17 +441,20 @@ impl WorldNode {
                 }
                 _ => {}
             }
-            let st = agent_topic(id, names::STATE);
+            let st = self.sh.resolve(&agent_topic(id, names::STATE));
             let c = d.reader_count(&st);
             if c < n {
                 missing.push(format!("readers of {st}: {c} of {n}"));
             }
             for leaf in [names::WRENCH, names::STATUS] {
-                let t = agent_topic(id, leaf);
+                let t = self.sh.resolve(&agent_topic(id, leaf));
                 if d.writer_count(&t) < 1 {
                     missing.push(format!("writer of {t}"));
                 }
             }
+        }
+        if let Some(rec) = &self.rec {
+            missing.extend(rec.missing(&d));
         }
         missing
     }
@@ -379,19 +462,32 @@ impl WorldNode {
     fn publish_tick(&self, w: &World) -> Result<(), Abort> {
         let k = w.tick();
         let stamp = self.clock.stamp(k);
+        let rec = self.rec.as_ref();
+        if let Some(rec) = rec {
+            rec.advance(stamp);
+        }
         for (i, &id) in self.ids.iter().enumerate() {
             let st = &w.states()[i];
-            self.state_pubs[i].publish(nd::state_msg(&self.clock, k, id, st))?;
+            let m = nd::state_msg(&self.clock, k, id, st);
+            if let Some(rec) = rec {
+                rec.put(&self.state_pubs[i].topic, &m, stamp);
+            }
+            self.state_pubs[i].publish(m)?;
             let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
             let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
-            self.odom_pubs[i].publish(ros_shell::odometry(
-                stamp,
-                &format!("agent_{id}"),
-                &x,
-                &v,
-            ))?;
+            let m = ros_shell::odometry(stamp, &format!("agent_{id}"), &x, &v);
+            if let Some(rec) = rec {
+                rec.put(&self.odom_pubs[i].topic, &m, stamp);
+            }
+            self.odom_pubs[i].publish(m)?;
+        }
+        if let Some(rec) = rec {
+            rec.put(names::CLOCK, &Clock { clock: stamp }, stamp);
         }
         self.clock_pub.publish(Clock { clock: stamp })?;
+        self.viz
+            .borrow_mut()
+            .publish(&self.sh.params, w, &self.clock, self.mode.as_str())?;
         Ok(())
     }
 
@@ -447,6 +543,9 @@ impl WorldNode {
                 self.check_stop()?;
                 for (i, sub) in self.wrench_subs.iter().enumerate() {
                     for m in sub.take_all()? {
+                        if let Some(rec) = &self.rec {
+                            rec.wrench(i, &m);
+                        }
                         let Some(tick) = self.clock.tick_of(m.header.stamp) else {
                             return Err(Abort::Failed(format!(
                                 "/agent_{}: wrench stamp {:?} is not a tick time",
@@ -467,6 +566,9 @@ impl WorldNode {
                             )));
                         }
                     }
+                }
+                if let Some(rec) = &self.rec {
+                    rec.drain_terms();
                 }
                 if have == n {
                     break;
@@ -612,8 +714,14 @@ impl WorldNode {
         u: &mut [Option<(u64, Vector6<f64>)>],
         last_new: &mut [Instant],
     ) -> Result<(), Abort> {
+        if let Some(rec) = &self.rec {
+            rec.drain_terms();
+        }
         for (i, sub) in self.wrench_subs.iter().enumerate() {
             for m in sub.take_all()? {
+                if let Some(rec) = &self.rec {
+                    rec.wrench(i, &m);
+                }
                 let Some(tick) = self.clock.tick_of(m.header.stamp) else {
                     continue;
                 };
@@ -640,7 +748,7 @@ impl WorldNode {
                 let ended = self.agent_status[i]
                     .as_ref()
                     .is_some_and(|s| s.state == NodeStatus::DONE || s.state == NodeStatus::FAILED);
-                ended || d.writer_count(&agent_topic(id, names::STATUS)) == 0
+                ended || d.writer_count(&self.sh.resolve(&agent_topic(id, names::STATUS))) == 0
             });
             if all_gone {
                 break;

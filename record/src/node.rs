@@ -1,0 +1,284 @@
+//! The recorder of `world_node --record FILE.mcap` (what `formation launch --record` runs).
+//!
+//! The world is the natural recorder: it publishes every state, odometry and clock message and
+//! receives every wrench and status; `world_node` hands each of those to [`WorldRecorder::put`]
+//! (or [`WorldRecorder::wrench`]). The gradient terms travel between the agents only, so while
+//! recording the world also subscribes to every `/agent_<j>/gradient_terms` (one more reliable
+//! reader per topic; without `--record` nothing changes), and at start-up it waits until it has
+//! discovered their writers. The world's tool topics (`/tf`, `/world/markers`, `/diagnostics`,
+//! published by `world_node/src/viz.rs` at rates of their own) are tapped the way `ros2 bag
+//! record` would: by readers in the world's own participant, which RustDDS matches locally.
+//!
+//! Every message is written with log time = its stamp (simulation time). Wrenches and terms
+//! are recorded for the ticks the world steps (0 .. T-1): after the final state the agents may
+//! still compute terms and a wrench for tick T while the world shuts down; those drive nothing
+//! and are not recorded, so a lockstep recording holds exactly what `formation simulate
+//! --record` writes, plus the status topics of the processes.
+
+use crate::{sim, Options, Recorder, Stats};
+use anyhow::Result;
+use formation_core::{AgentId, Scenario};
+use formation_msgs::builtin_interfaces::Time;
+use formation_msgs::diagnostic_msgs::DiagnosticArray;
+use formation_msgs::formation_msgs::GradientTerms;
+use formation_msgs::geometry_msgs::WrenchStamped;
+use formation_msgs::tf2_msgs::TFMessage;
+use formation_msgs::visualization_msgs::MarkerArray;
+use formation_msgs::RosMessage;
+use ros_shell::names::{self, agent_topic};
+use ros_shell::node::ClockMode;
+use ros_shell::{qos, Discovery, Shell, Sub, TickClock};
+use std::cell::{Cell, RefCell};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// The per-agent topic names of a scenario, in `scenario.agents` order.
+#[derive(Debug, Clone)]
+pub struct Topics {
+    pub ids: Vec<AgentId>,
+    pub state: Vec<String>,
+    pub odom: Vec<String>,
+    pub wrench: Vec<String>,
+    pub terms: Vec<String>,
+}
+
+impl Topics {
+    pub fn new(s: &Scenario) -> Topics {
+        let ids: Vec<AgentId> = s.agents.iter().map(|a| a.id).collect();
+        let per = |leaf: &str| ids.iter().map(|&id| agent_topic(id, leaf)).collect();
+        Topics {
+            state: per(names::STATE),
+            odom: per(names::ODOM),
+            wrench: per(names::WRENCH),
+            terms: per(names::GRADIENT_TERMS),
+            ids,
+        }
+    }
+}
+
+/// Reorder window of the distributed recording, in control periods: a message may arrive this
+/// many ticks after a later one and still be written in log-time order. The world does not
+/// wait for the gradient terms, so a term sample the DDS layer has to repair (RustDDS sends
+/// its fast heartbeats every 100 ms) arrives about 100 ticks late in a lockstep run at
+/// 1000 ticks/s.
+pub const REORDER_TICKS: u64 = 200;
+
+/// History depth of the recorder's gradient-term readers: deep enough to hold every sample
+/// that arrives while an earlier one is being repaired.
+pub const TERMS_DEPTH: usize = 1024;
+
+/// The QoS of the recorder's gradient-term readers: the control profile (reliable,
+/// transient-local) with a deeper history.
+pub fn terms_qos() -> ros_shell::ros2_client::QosProfile {
+    let mut q = qos::control();
+    q.history = ros_shell::ros2_client::qos::History::KeepLast { depth: TERMS_DEPTH };
+    q
+}
+
+/// `world_node`'s recorder: the MCAP file, the gradient-term subscriptions and the tool taps.
+///
+/// Recording never stops the run: a write error is logged once, recording stops, and
+/// [`WorldRecorder::finish`] returns the error.
+pub struct WorldRecorder {
+    rec: Recorder,
+    terms_subs: Vec<Sub<GradientTerms>>,
+    /// Taps on the world's own tool topics (`/tf`, `/world/markers`, `/diagnostics`).
+    tf_sub: Sub<TFMessage>,
+    markers_sub: Sub<MarkerArray>,
+    diagnostics_sub: Sub<DiagnosticArray>,
+    /// The stamp of the world's current tick.
+    now: Cell<Time>,
+    /// Per tool topic (`/tf`, markers, diagnostics): the newest stamp recorded.
+    tools_last: [Cell<Option<Time>>; 3],
+    topics: Topics,
+    clock: TickClock,
+    ticks: u64,
+    /// Per agent: gradient-term messages recorded.
+    terms_recorded: RefCell<Vec<u64>>,
+}
+
+impl WorldRecorder {
+    /// Creates the file, subscribes to every agent's gradient terms and taps the tool topics.
+    pub fn open(path: &Path, s: &Scenario, mode: ClockMode, sh: &mut Shell) -> Result<Self> {
+        let clock = TickClock::new(s.control_period)?;
+        let rec = Recorder::create(
+            path,
+            &Options {
+                reorder_window_ns: REORDER_TICKS * clock.period_ns,
+                ..Options::default()
+            },
+        )?;
+        sim::describe_run(&rec, s, "distributed", mode.as_str())?;
+        // The names the world uses on the wire (`--ros-args` remappings applied).
+        let mut topics = Topics::new(s);
+        for v in [
+            &mut topics.state,
+            &mut topics.odom,
+            &mut topics.wrench,
+            &mut topics.terms,
+        ] {
+            v.iter_mut().for_each(|t| *t = sh.resolve(t));
+        }
+        let mut terms_subs = Vec::new();
+        for t in &topics.terms {
+            terms_subs.push(sh.subscription(t, terms_qos())?);
+        }
+        let tool_qos = || {
+            let mut q = qos::tools();
+            q.history = ros_shell::ros2_client::qos::History::KeepLast { depth: TERMS_DEPTH };
+            q
+        };
+        let tf_sub = sh.subscription(names::TF, tool_qos())?;
+        let markers_sub = sh.subscription(names::MARKERS, tool_qos())?;
+        let diagnostics_sub = sh.subscription(names::DIAGNOSTICS, tool_qos())?;
+        log::info!("/world: recording every topic to {}", path.display());
+        Ok(WorldRecorder {
+            rec,
+            terms_subs,
+            tf_sub,
+            markers_sub,
+            diagnostics_sub,
+            now: Cell::new(Time::default()),
+            tools_last: Default::default(),
+            clock,
+            ticks: s.ticks(),
+            terms_recorded: RefCell::new(vec![0; topics.ids.len()]),
+            topics,
+        })
+    }
+
+    /// Records a message the world publishes or receives.
+    pub fn put<M: RosMessage>(&self, topic: &str, msg: &M, stamp: Time) {
+        self.rec.put(topic, msg, stamp);
+    }
+
+    /// The world is at `stamp`: writes what the reorder window no longer holds back.
+    pub fn advance(&self, stamp: Time) {
+        self.now.set(stamp);
+        let _ = self.rec.advance(stamp);
+    }
+
+    fn stepped(&self, stamp: Time) -> bool {
+        self.clock.tick_of(stamp).is_some_and(|k| k < self.ticks)
+    }
+
+    /// A wrench the world received from agent number `i` (scenario order).
+    pub fn wrench(&self, i: usize, m: &WrenchStamped) {
+        if self.stepped(m.header.stamp) {
+            self.put(&self.topics.wrench[i], m, m.header.stamp);
+        }
+    }
+
+    /// Records every gradient-term message that has arrived, and what the world's own tool
+    /// topics carried (call after each wake-up).
+    pub fn drain_terms(&self) {
+        self.drain_tools();
+        for (i, sub) in self.terms_subs.iter().enumerate() {
+            let msgs = match sub.take_all() {
+                Ok(m) => m,
+                Err(e) => {
+                    log::warn!("recording: {e:#}");
+                    continue;
+                }
+            };
+            for m in msgs {
+                if m.tick < self.ticks && self.stepped(m.header.stamp) {
+                    self.put(&self.topics.terms[i], &m, m.header.stamp);
+                    self.terms_recorded.borrow_mut()[i] += 1;
+                }
+            }
+        }
+    }
+
+    fn drain_tools(&self) {
+        let now = self.now.get();
+        let seen = |k: usize, stamp: Time| {
+            let last = &self.tools_last[k];
+            last.set(Some(last.get().map_or(stamp, |t| t.max(stamp))));
+        };
+        if let Ok(v) = self.tf_sub.take_all() {
+            for m in v {
+                let stamp = m.transforms.first().map_or(now, |t| t.header.stamp);
+                self.put(&self.tf_sub.topic, &m, stamp);
+                seen(0, stamp);
+            }
+        }
+        if let Ok(v) = self.markers_sub.take_all() {
+            for m in v {
+                let stamp = m.markers.first().map_or(now, |t| t.header.stamp);
+                self.put(&self.markers_sub.topic, &m, stamp);
+                seen(1, stamp);
+            }
+        }
+        if let Ok(v) = self.diagnostics_sub.take_all() {
+            for m in v {
+                self.put(&self.diagnostics_sub.topic, &m, m.header.stamp);
+                seen(2, m.header.stamp);
+            }
+        }
+    }
+
+    /// Whether every tool topic that carried anything has carried the final state (the world
+    /// publishes each enabled one at the final tick).
+    fn tools_complete(&self) -> bool {
+        let end = self.clock.stamp(self.ticks);
+        self.tools_last
+            .iter()
+            .all(|l| l.get().is_none_or(|t| t >= end))
+    }
+
+    /// What the start-up handshake must also wait for: a writer of every terms topic.
+    pub fn missing(&self, d: &Discovery) -> Vec<String> {
+        self.topics
+            .terms
+            .iter()
+            .filter(|t| d.writer_count(t) < 1)
+            .map(|t| format!("writer of {t} (recording)"))
+            .collect()
+    }
+
+    /// At the end of the run, before the agents are told to stop: waits (at most `timeout`)
+    /// until the terms of every stepped tick and the world's own final tool messages are in
+    /// (lockstep), or briefly drains what is still in flight (realtime, where agents may skip
+    /// ticks).
+    pub fn complete_terms(&self, sh: &mut Shell, mode: ClockMode, timeout: Duration) {
+        let deadline = Instant::now()
+            + match mode {
+                ClockMode::Lockstep => timeout,
+                ClockMode::Realtime => timeout.min(Duration::from_millis(300)),
+            };
+        loop {
+            self.drain_terms();
+            let complete = self
+                .terms_recorded
+                .borrow()
+                .iter()
+                .all(|&c| c >= self.ticks)
+                && self.tools_complete();
+            if complete || Instant::now() >= deadline {
+                break;
+            }
+            let _ = sh.wait(Duration::from_millis(20));
+        }
+        if mode == ClockMode::Lockstep {
+            let counts = self.terms_recorded.borrow();
+            for (i, &c) in counts.iter().enumerate() {
+                if c < self.ticks {
+                    log::warn!(
+                        "recording: {} gradient-term messages of {} for {} arrived",
+                        c,
+                        self.ticks,
+                        self.topics.terms[i]
+                    );
+                }
+            }
+        }
+    }
+
+    /// Finishes the file.
+    pub fn finish(self) -> Result<Stats> {
+        let stats = self.rec.finish()?;
+        log::info!("/world: recorded {stats}");
+        Ok(stats)
+    }
+}
