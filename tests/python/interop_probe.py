@@ -329,7 +329,7 @@ def main():
     ap.add_argument("--result", required=True)
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=150.0)
-    ap.add_argument("--start-delay", type=float, default=1.5)
+    ap.add_argument("--start-delay", type=float, default=4.0)
     a = ap.parse_args()
     logs = []
 
