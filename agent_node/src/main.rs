@@ -22,11 +22,14 @@ use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
-use ros_shell::{qos, Pub, Shell, Sub, TickClock};
+use inbox::Inbox;
+use ros_shell::stats::Phases;
+use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+mod inbox;
 mod params;
 
 #[derive(Parser, Debug)]
@@ -60,6 +63,42 @@ struct Args {
     /// Run a scenario that fails validation.
     #[arg(long)]
     allow_infeasible: bool,
+    /// Testing only: corrupt one outgoing message, `KIND@TICK` with KIND one of nan-u, inf-u,
+    /// huge-u (u_i times 1e12), nan-terms, or kill (SIGKILL itself when the states of TICK are
+    /// in) (repeatable). Shows what the others do about it.
+    #[arg(long, hide = true, value_parser = parse_fault)]
+    inject_fault: Vec<Fault>,
+}
+
+/// A deliberately corrupted outgoing message (`--inject-fault`, for the fault tests).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fault {
+    NanU(u64),
+    InfU(u64),
+    HugeU(u64),
+    NanTerms(u64),
+    Kill(u64),
+}
+
+fn parse_fault(text: &str) -> Result<Fault, String> {
+    let (kind, tick) = text
+        .split_once('@')
+        .ok_or_else(|| format!("{text:?}: expected KIND@TICK"))?;
+    let tick: u64 = tick
+        .parse()
+        .map_err(|e| format!("{text:?}: tick {tick:?}: {e}"))?;
+    Ok(match kind {
+        "nan-u" => Fault::NanU(tick),
+        "inf-u" => Fault::InfU(tick),
+        "huge-u" => Fault::HugeU(tick),
+        "nan-terms" => Fault::NanTerms(tick),
+        "kill" => Fault::Kill(tick),
+        _ => {
+            return Err(format!(
+                "{text:?}: unknown fault {kind:?} (nan-u, inf-u, huge-u, nan-terms, kill)"
+            ))
+        }
+    })
 }
 
 fn main() {
@@ -129,6 +168,16 @@ struct AgentNode {
     /// Ticks at which the potential was undefined (fail-safe wrench).
     fail_safe_ticks: u64,
     last_tick: u64,
+    /// What this agent accepts from the wire, and the count of what it refused.
+    inbox: Inbox,
+    /// `--inject-fault`.
+    faults: Vec<Fault>,
+    /// Since when the world names another process as this agent's controller.
+    not_controller_since: Option<Instant>,
+    /// Other agents whose terms are overdue (reported once each until they come back).
+    overdue: std::collections::BTreeSet<AgentId>,
+    /// Wall time per phase of the tick loop (the `STATS` line).
+    phases: Phases,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -157,6 +206,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     let tick_timeout = Duration::from_secs_f64(params.f64("tick_timeout"));
     let max_terms_age = params.i64("max_terms_age") as u64;
     let mut node = AgentNode::new(s, clock, args.clock, args.id, idx, domain, ros, params)?;
+    node.faults = args.inject_fault.clone();
     info!(
         "{}: scenario {:?}, clock {}, domain {}",
         node.name, node.s.name, node.mode, domain
@@ -167,6 +217,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
             ClockMode::Lockstep => node.lockstep(tick_timeout, startup_timeout),
             ClockMode::Realtime => node.realtime(tick_timeout, startup_timeout, max_terms_age),
         });
+    node.report_counters();
     match result {
         Ok(End::Done) => {
             info!(
@@ -201,7 +252,11 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
             node.linger();
             Err(Abort::Failed(format!("{}: {msg}", node.name)))
         }
-        Err(e) => Err(e),
+        Err(Abort::BadInput(msg)) => {
+            node.publish_status(NodeStatus::FAILED, node.last_tick, msg.clone());
+            node.linger();
+            Err(Abort::BadInput(format!("{}: {msg}", node.name)))
+        }
     }
 }
 
@@ -262,6 +317,11 @@ impl AgentNode {
             world_status,
             fail_safe_ticks: 0,
             last_tick: 0,
+            inbox: Inbox::default(),
+            faults: Vec::new(),
+            not_controller_since: None,
+            overdue: Default::default(),
+            phases: Phases::new(&["wait_states", "terms", "wait_terms", "u"]),
         })
     }
 
@@ -289,8 +349,11 @@ impl AgentNode {
     }
 
     /// The world's status: `Some(end)` when it announced the end of the run.
-    fn poll_world(&self) -> Result<Option<End>, Abort> {
-        for m in self.world_status.take_all()? {
+    fn poll_world(&mut self) -> Result<Option<End>, Abort> {
+        for (m, writer) in self.world_status.take_all_from()? {
+            if !self.inbox.world_status(writer) {
+                continue; // not the world's process: a rogue cannot end the run
+            }
             match m.state {
                 NodeStatus::DONE => return Ok(Some(End::Done)),
                 NodeStatus::FAILED => return Ok(Some(End::WorldFailed(m.message))),
@@ -403,21 +466,25 @@ impl AgentNode {
         missing
     }
 
-    /// This agent's terms for a full set of states (`states` in `s.agents` order).
+    /// This agent's terms for a full set of states (`states` in `s.agents` order). A state
+    /// with a non-finite number, or a potential that is undefined, gives the fail-safe wrench.
     fn compute_terms(&mut self, tick: u64, states: &[StateMsg]) -> (Vec<GradientTerm>, bool) {
-        let obs: Vec<_> = states.iter().map(nd::observation_of).collect();
-        let own = nd::state_of(&states[self.idx]);
-        let (terms, err) = control::agent_terms(&self.s, self.me, &own.x, &obs);
-        if let Some(e) = &err {
-            if self.fail_safe_ticks == 0 {
-                warn!(
-                    "{}: tick {tick}: potential undefined ({e}); fail-safe wrench",
-                    self.name
-                );
+        let err = if inbox::all_finite(states) {
+            let obs: Vec<_> = states.iter().map(nd::observation_of).collect();
+            let own = nd::state_of(&states[self.idx]);
+            let (terms, err) = control::agent_terms(&self.s, self.me, &own.x, &obs);
+            match err {
+                None => return (terms, false),
+                Some(e) => format!("potential undefined ({e})"),
             }
-            self.fail_safe_ticks += 1;
+        } else {
+            "a state with a NaN or infinite number".to_string()
+        };
+        if self.fail_safe_ticks == 0 {
+            warn!("{}: tick {tick}: {err}; fail-safe wrench", self.name);
         }
-        (terms, err.is_some())
+        self.fail_safe_ticks += 1;
+        (Vec::new(), true)
     }
 
     fn compute_u(
@@ -427,7 +494,7 @@ impl AgentNode {
         failed: bool,
     ) -> nalgebra::Vector6<f64> {
         let own = nd::state_of(own_state);
-        if failed {
+        if failed || !nd::state_is_finite(own_state) {
             control::fail_safe(&self.s, self.me, &own)
         } else {
             terms.retain(|t| t.target == self.me);
@@ -435,7 +502,141 @@ impl AgentNode {
         }
     }
 
-    /// Lockstep: each tick, all states of tick k -> my terms -> everyone's terms of tick k -> u.
+    /// Publishes my terms of tick k (`--inject-fault nan-terms@k` corrupts them).
+    fn publish_terms(&self, k: u64, own: &[GradientTerm]) -> Result<(), Abort> {
+        if self.faults.contains(&Fault::Kill(k)) {
+            warn!("{}: tick {k}: --inject-fault kill: SIGKILL to myself", self.name);
+            // SAFETY: plain syscalls on this process.
+            unsafe {
+                libc::kill(libc::getpid(), libc::SIGKILL);
+            }
+        }
+        let mut m = nd::terms_msg(&self.clock, k, self.me, own);
+        if self.faults.contains(&Fault::NanTerms(k)) {
+            warn!("{}: tick {k}: injecting NaN gradient terms", self.name);
+            m.terms.push(formation_msgs::formation_msgs::GradientTerm {
+                target: self.me,
+                grad: [f64::NAN; 6],
+            });
+        }
+        self.terms_pub.publish(m)?;
+        Ok(())
+    }
+
+    /// Publishes u_i of tick k (`--inject-fault nan-u@k` etc. corrupt it).
+    fn publish_u(&mut self, k: u64, u: &nalgebra::Vector6<f64>) -> Result<(), Abort> {
+        let mut u = *u;
+        for f in &self.faults {
+            let bad = match *f {
+                Fault::NanU(t) if t == k => f64::NAN,
+                Fault::InfU(t) if t == k => f64::INFINITY,
+                Fault::HugeU(t) if t == k => u[0] * 1e12 + 1e12,
+                _ => continue,
+            };
+            warn!("{}: tick {k}: injecting a corrupt u ({bad})", self.name);
+            u[0] = bad;
+        }
+        self.wrench_pub.publish(nd::wrench_msg(&self.clock, k, &u))?;
+        self.last_tick = k;
+        Ok(())
+    }
+
+    /// Whether this process may answer tick k: not when the world names another process as
+    /// this agent's controller while it is active (two processes claim this id). That other
+    /// process may be a killed one the world has not yet counted lost, so this one waits
+    /// `tick_timeout` plus 2 s before it gives up with an error.
+    fn may_answer(&mut self, st: &StateMsg, tick_timeout: Duration) -> Result<bool, Abort> {
+        let c = st.controller;
+        let other = st.active && c != GuidPrefix::default() && c != self.sh.own_prefix();
+        if !other {
+            if self.not_controller_since.take().is_some() {
+                info!("{}: the world accepts this process now (tick {})", self.name, st.tick);
+            }
+            return Ok(true);
+        }
+        let since = *self.not_controller_since.get_or_insert_with(|| {
+            warn!(
+                "{}: the world accepts u for agent {} from another process ({}); waiting up to {:.0} s for it to be counted lost",
+                self.name,
+                self.me,
+                hex(&c),
+                (tick_timeout + Duration::from_secs(2)).as_secs_f64()
+            );
+            Instant::now()
+        });
+        if since.elapsed() > tick_timeout + Duration::from_secs(2) {
+            return Err(Abort::BadInput(format!(
+                "two processes claim agent id {}: the world accepts participant {} and rejects this one ({}); is another agent_node --id {} running on ROS domain {}?",
+                self.me,
+                hex(&c),
+                hex(&self.sh.own_prefix()),
+                self.me,
+                self.sh.domain_id()
+            )));
+        }
+        Ok(false)
+    }
+
+    /// Reads every state topic through the inbox.
+    fn read_states(&mut self, mut put: impl FnMut(usize, StateMsg)) -> Result<(), Abort> {
+        for i in 0..self.state_subs.len() {
+            for (m, writer) in self.state_subs[i].take_all_from()? {
+                if self.inbox.state(self.ids[i], &m, writer) {
+                    put(i, m);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads every other agent's terms topic through the inbox.
+    fn read_terms(
+        &mut self,
+        mut put: impl FnMut(AgentId, GuidPrefix, GradientTerms),
+    ) -> Result<(), Abort> {
+        for j in 0..self.terms_subs.len() {
+            let id = self.terms_subs[j].0;
+            for (m, writer) in self.terms_subs[j].1.take_all_from()? {
+                if self.inbox.terms(id, &m) {
+                    put(id, writer, m);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs once when an active agent's terms stop coming, and once when they come back.
+    fn note_overdue(&mut self, id: AgentId, overdue: bool, what: &str) {
+        if overdue && self.overdue.insert(id) {
+            warn!("{}: {what}: going on without the terms of /agent_{id} (the world decides whether it is lost)", self.name);
+        } else if !overdue && self.overdue.remove(&id) {
+            info!("{}: the terms of /agent_{id} come again", self.name);
+        }
+    }
+
+    /// End of run: what was refused, in the log and the `STATS` line.
+    fn report_counters(&self) {
+        let c = &self.inbox.counters;
+        if c.total() > 0 {
+            warn!(
+                "{}: refused or degraded: {}",
+                self.name,
+                serde_json::to_string(c).unwrap_or_default()
+            );
+        }
+        ros_shell::stats::print_line(
+            &self.name,
+            self.last_tick + 1,
+            &self.phases,
+            serde_json::json!({ "inbox": c, "fail_safe_ticks": self.fail_safe_ticks }),
+        );
+    }
+
+    /// Lockstep: each tick, all states of tick k -> my terms -> the terms of tick k of every
+    /// agent the world counts active -> u. An agent whose terms do not come within
+    /// `tick_timeout` is left out of that tick (the world then counts it lost and stops
+    /// listing it as active); when the world has moved past a tick this agent still works on
+    /// (it was counted lost), the agent joins the newest tick.
     fn lockstep(
         &mut self,
         tick_timeout: Duration,
@@ -443,120 +644,171 @@ impl AgentNode {
     ) -> Result<End, Abort> {
         let n = self.ids.len();
         let mut states: BTreeMap<u64, Vec<Option<StateMsg>>> = BTreeMap::new();
-        let mut terms: BTreeMap<u64, HashMap<AgentId, GradientTerms>> = BTreeMap::new();
+        // tick -> source -> every sample (writer, message) of that tick.
+        type Received = HashMap<AgentId, Vec<(GuidPrefix, GradientTerms)>>;
+        let mut terms: BTreeMap<u64, Received> = BTreeMap::new();
         let mut k: u64 = 0;
+        let mut started = false;
         let mut phase = Phase::States;
         let mut phase_start = Instant::now();
+        let mut lap = Instant::now();
         loop {
             self.check_stop()?;
-            for (i, sub) in self.state_subs.iter().enumerate() {
-                for m in sub.take_all()? {
-                    if m.tick >= k {
-                        let tick = m.tick;
-                        states.entry(tick).or_insert_with(|| vec![None; n])[i] = Some(m);
-                    }
+            let floor = k;
+            let mut stale = 0;
+            self.read_states(|i, m| {
+                if m.tick >= floor {
+                    let tick = m.tick;
+                    states.entry(tick).or_insert_with(|| vec![None; n])[i] = Some(m);
+                } else {
+                    stale += 1;
                 }
-            }
-            for (_, sub) in &self.terms_subs {
-                for m in sub.take_all()? {
-                    if m.tick >= k {
-                        terms.entry(m.tick).or_default().insert(m.source, m);
-                    }
+            })?;
+            self.read_terms(|id, writer, m| {
+                if m.tick >= floor {
+                    terms.entry(m.tick).or_default().entry(id).or_default().push((writer, m));
+                } else {
+                    stale += 1;
                 }
+            })?;
+            if started {
+                self.inbox.counters.stale += stale;
             }
             if let Some(end) = self.poll_world()? {
                 return Ok(end);
             }
+            let newest_complete = states
+                .iter()
+                .rev()
+                .find(|(_, v)| v.iter().all(Option::is_some))
+                .map(|(t, _)| *t);
             let mut progressed = true;
             while progressed {
                 progressed = false;
                 match &phase {
                     Phase::States => {
-                        let complete = states
-                            .get(&k)
-                            .is_some_and(|v| v.iter().all(Option::is_some));
-                        if complete {
-                            let st: Vec<StateMsg> =
-                                states[&k].iter().map(|m| m.clone().unwrap()).collect();
-                            let (own, failed) = self.compute_terms(k, &st);
-                            self.terms_pub
-                                .publish(nd::terms_msg(&self.clock, k, self.me, &own))?;
-                            phase = Phase::Terms { own, failed };
+                        let Some(kk) = newest_complete.filter(|t| *t >= k) else {
+                            break;
+                        };
+                        k = kk;
+                        started = true;
+                        states.retain(|&t, _| t >= k);
+                        terms.retain(|&t, _| t >= k);
+                        self.phases.lap(0, &mut lap);
+                        let st: Vec<StateMsg> =
+                            states[&k].iter().map(|m| m.clone().unwrap_or_default()).collect();
+                        if !self.may_answer(&st[self.idx], tick_timeout)? {
+                            k += 1;
                             phase_start = Instant::now();
-                            progressed = true;
+                            continue;
                         }
+                        let (own, failed) = self.compute_terms(k, &st);
+                        self.publish_terms(k, &own)?;
+                        self.phases.lap(1, &mut lap);
+                        phase = Phase::Terms { own, failed };
+                        phase_start = Instant::now();
+                        progressed = true;
                     }
                     Phase::Terms { own, failed } => {
-                        let have = terms.get(&k).map_or(0, HashMap::len);
-                        if have == n - 1 {
-                            let mut all = own.clone();
-                            for m in terms[&k].values() {
-                                all.extend(nd::terms_for(m, self.me));
-                            }
-                            let own_state = states[&k][self.idx].clone().unwrap();
-                            let u = self.compute_u(&own_state, all, *failed);
-                            self.wrench_pub
-                                .publish(nd::wrench_msg(&self.clock, k, &u))?;
-                            self.last_tick = k;
-                            states.retain(|&t, _| t > k);
-                            terms.retain(|&t, _| t > k);
-                            k += 1;
+                        if newest_complete.is_some_and(|t| t > k) {
+                            // The world stepped without my u (it counted me lost): join it.
+                            self.inbox.counters.abandoned_ticks += 1;
                             phase = Phase::States;
-                            phase_start = Instant::now();
                             progressed = true;
+                            continue;
                         }
+                        let st = &states[&k];
+                        let limit = if k == 0 { startup_timeout } else { tick_timeout };
+                        // The answer of every agent active at tick k, from its controller.
+                        let mut answers = Vec::new();
+                        let mut missing = Vec::new();
+                        for (id, _) in &self.terms_subs {
+                            let j = self.s.index_of(*id).unwrap_or(0);
+                            let Some(sj) = st[j].as_ref().filter(|m| m.active) else {
+                                continue; // not in the loop at tick k: nothing to wait for
+                            };
+                            let c = sj.controller;
+                            let got = terms.get(&k).and_then(|r| r.get(id)).and_then(|v| {
+                                v.iter()
+                                    .find(|(w, _)| c == GuidPrefix::default() || *w == c)
+                            });
+                            match got {
+                                Some((_, m)) => answers.push(m.clone()),
+                                None => missing.push(*id),
+                            }
+                        }
+                        if !missing.is_empty() && phase_start.elapsed() <= limit {
+                            break; // keep waiting
+                        }
+                        let others: Vec<AgentId> =
+                            self.terms_subs.iter().map(|(id, _)| *id).collect();
+                        for id in others {
+                            self.note_overdue(id, missing.contains(&id), &format!("lockstep tick {k}"));
+                        }
+                        if !missing.is_empty() {
+                            self.inbox.counters.missing_terms += 1;
+                        }
+                        let mut all = own.clone();
+                        for m in &answers {
+                            if let Some(t) = self.inbox.usable_terms(m, self.me) {
+                                all.extend(t);
+                            }
+                        }
+                        self.count_foreign_terms(terms.get(&k), st);
+                        self.phases.lap(2, &mut lap);
+                        let own_state = st[self.idx].clone().unwrap_or_default();
+                        let failed = *failed;
+                        let u = self.compute_u(&own_state, all, failed);
+                        self.publish_u(k, &u)?;
+                        self.phases.lap(3, &mut lap);
+                        states.retain(|&t, _| t > k);
+                        terms.retain(|&t, _| t > k);
+                        k += 1;
+                        phase = Phase::States;
+                        phase_start = Instant::now();
+                        progressed = true;
                     }
                 }
             }
-            let waited = phase_start.elapsed();
-            match &phase {
-                Phase::States => {
-                    // The world reports a lost agent itself after its own timeout; this only
-                    // fires when the world is gone.
-                    let limit = if k == 0 {
-                        startup_timeout
-                    } else {
-                        tick_timeout
-                    } + Duration::from_secs(5);
-                    if waited > limit {
-                        return Err(Abort::Failed(format!(
-                            "lockstep tick {k}: no complete set of states from /world within {:.1} s",
-                            limit.as_secs_f64()
-                        )));
-                    }
-                }
-                Phase::Terms { .. } => {
-                    let limit = if k == 0 {
-                        startup_timeout
-                    } else {
-                        tick_timeout
-                    };
-                    if waited > limit {
-                        let have = terms.get(&k);
-                        let missing: Vec<String> = self
-                            .terms_subs
-                            .iter()
-                            .filter(|(id, _)| !have.is_some_and(|h| h.contains_key(id)))
-                            .map(|(id, _)| format!("/agent_{id}"))
-                            .collect();
-                        return Err(Abort::Failed(format!(
-                            "lockstep tick {k}: no gradient terms from {} within {:.1} s (process lost or stuck)",
-                            missing.join(", "),
-                            limit.as_secs_f64()
-                        )));
-                    }
+            if matches!(phase, Phase::States) {
+                let limit = if started { tick_timeout } else { startup_timeout }
+                    + Duration::from_secs(5);
+                if phase_start.elapsed() > limit {
+                    return Err(Abort::Failed(format!(
+                        "the world is gone: no complete set of states for tick {k} from /world within {:.1} s; this agent stops (its last u was for tick {})",
+                        limit.as_secs_f64(),
+                        self.last_tick
+                    )));
                 }
             }
             self.sh.wait(Duration::from_millis(100))?;
         }
     }
 
+    /// Counts the terms samples of a finished tick that came from a process other than the
+    /// source's controller.
+    fn count_foreign_terms(
+        &mut self,
+        got: Option<&HashMap<AgentId, Vec<(GuidPrefix, GradientTerms)>>>,
+        st: &[Option<StateMsg>],
+    ) {
+        for (id, v) in got.into_iter().flatten() {
+            let j = self.s.index_of(*id).unwrap_or(0);
+            let controller = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
+            for (w, _) in v {
+                self.inbox.from_controller(w, &controller);
+            }
+        }
+    }
+
     /// Realtime: driven by the newest data, with a deadline. As soon as a complete set of
     /// states of a newer tick k is in, the agent computes and publishes its terms for k; it
-    /// sends u_i(k) once the terms of tick k from every other agent are in, or half a control
-    /// period after the states arrived, whichever comes first, then with the newest terms not
-    /// older than `max_terms_age` ticks. When the whole pipeline fits in the period this gives
-    /// the lockstep numbers; when a message is late the agent still answers on time.
+    /// sends u_i(k) once the terms of tick k from every other active agent are in, or half a
+    /// control period after the states arrived, whichever comes first, then with the newest
+    /// terms not older than `max_terms_age` ticks. When the whole pipeline fits in the period
+    /// this gives the lockstep numbers; when a message is late the agent still answers on
+    /// time. Another agent's terms that stop coming are left out (logged once); the world
+    /// decides whether it is lost.
     fn realtime(
         &mut self,
         tick_timeout: Duration,
@@ -578,22 +830,27 @@ impl AgentNode {
         let mut terms_tick: Option<u64> = None;
         loop {
             self.check_stop()?;
-            for (i, sub) in self.state_subs.iter().enumerate() {
-                for m in sub.take_all()? {
-                    if latest[i].as_ref().is_none_or(|old| m.tick >= old.tick) {
-                        latest[i] = Some(m);
-                        last_state = Instant::now();
-                    }
+            let mut fresh_state = false;
+            self.read_states(|i, m| {
+                if latest[i].as_ref().is_none_or(|old| m.tick >= old.tick) {
+                    latest[i] = Some(m);
+                    fresh_state = true;
                 }
+            })?;
+            if fresh_state {
+                last_state = Instant::now();
             }
-            for (id, sub) in &self.terms_subs {
-                for m in sub.take_all()? {
-                    if other_terms
-                        .get(id)
-                        .is_none_or(|(old, _)| m.tick >= old.tick)
-                    {
-                        other_terms.insert(*id, (m, Instant::now()));
-                    }
+            let mut got = Vec::new();
+            self.read_terms(|id, writer, m| got.push((id, writer, m)))?;
+            for (id, writer, m) in got {
+                // Only the controller the world names for `id` (in its newest state).
+                let j = self.s.index_of(id).unwrap_or(0);
+                let controller = latest[j].as_ref().map(|s| s.controller).unwrap_or_default();
+                if !self.inbox.from_controller(&writer, &controller) {
+                    continue;
+                }
+                if other_terms.get(&id).is_none_or(|(old, _)| m.tick >= old.tick) {
+                    other_terms.insert(id, (m, Instant::now()));
                 }
             }
             if let Some(end) = self.poll_world()? {
@@ -615,30 +872,32 @@ impl AgentNode {
                 let st: Vec<StateMsg> = latest.iter().flatten().cloned().collect();
                 let k = st[self.idx].tick;
                 if terms_tick.is_none_or(|t| k > t) {
+                    terms_tick = Some(k);
                     running = true;
                     if let Some(old) = pending.take() {
                         // a newer tick came before the old one was answered: answer it now
                         late_u += 1;
                         self.send_realtime_u(old, &other_terms, max_terms_age, &mut stale_terms)?;
                     }
-                    let (own, failed) = self.compute_terms(k, &st);
-                    self.terms_pub
-                        .publish(nd::terms_msg(&self.clock, k, self.me, &own))?;
-                    terms_tick = Some(k);
-                    pending = Some(Pending {
-                        tick: k,
-                        states: st,
-                        own,
-                        failed,
-                        deadline: Instant::now() + period / 2,
-                    });
+                    if self.may_answer(&st[self.idx], tick_timeout)? {
+                        let (own, failed) = self.compute_terms(k, &st);
+                        self.publish_terms(k, &own)?;
+                        pending = Some(Pending {
+                            tick: k,
+                            states: st,
+                            own,
+                            failed,
+                            deadline: Instant::now() + period / 2,
+                        });
+                    }
                 }
             }
             if let Some(p) = pending.take() {
-                let all_in = self
-                    .terms_subs
-                    .iter()
-                    .all(|(id, _)| other_terms.get(id).is_some_and(|(m, _)| m.tick >= p.tick));
+                let all_in = self.terms_subs.iter().all(|(id, _)| {
+                    let j = self.s.index_of(*id).unwrap_or(0);
+                    !p.states[j].active
+                        || other_terms.get(id).is_some_and(|(m, _)| m.tick >= p.tick)
+                });
                 if all_in || Instant::now() >= p.deadline {
                     if !all_in {
                         late_u += 1;
@@ -655,22 +914,18 @@ impl AgentNode {
             } + Duration::from_secs(5);
             if last_state.elapsed() > limit && (running || started.elapsed() > limit) {
                 return Err(Abort::Failed(format!(
-                    "realtime: no new state from /world for {:.1} s",
-                    limit.as_secs_f64()
+                    "the world is gone: no new state from /world for {:.1} s; this agent stops (its last u was for tick {})",
+                    limit.as_secs_f64(),
+                    self.last_tick
                 )));
             }
             if running {
-                for (id, _) in &self.terms_subs {
-                    let stale = match other_terms.get(id) {
+                for (id, _) in self.terms_subs.iter().map(|(id, _)| (*id, ())).collect::<Vec<_>>() {
+                    let overdue = match other_terms.get(&id) {
                         Some((_, t)) => t.elapsed() > tick_timeout,
                         None => started.elapsed() > startup_timeout,
                     };
-                    if stale {
-                        return Err(Abort::Failed(format!(
-                            "realtime: no new gradient terms from /agent_{id} for {:.1} s (process lost or stuck)",
-                            tick_timeout.as_secs_f64()
-                        )));
-                    }
+                    self.note_overdue(id, overdue, "realtime");
                 }
             }
             let wake = match &pending {
@@ -681,8 +936,8 @@ impl AgentNode {
         }
     }
 
-    /// Realtime: sums my own terms and the newest terms of the others addressed to me (not
-    /// older than `max_terms_age` ticks) and publishes u_i for tick k.
+    /// Realtime: sums my own terms and the newest terms of the other active agents addressed
+    /// to me (not older than `max_terms_age` ticks) and publishes u_i for tick k.
     fn send_realtime_u(
         &mut self,
         p: Pending,
@@ -692,19 +947,27 @@ impl AgentNode {
     ) -> Result<(), Abort> {
         let k = p.tick;
         let mut all = p.own;
-        for (m, _) in other_terms.values() {
+        for (id, (m, _)) in other_terms {
+            let j = self.s.index_of(*id).unwrap_or(0);
+            if !p.states[j].active {
+                continue;
+            }
             if k.saturating_sub(m.tick) <= max_terms_age {
-                all.extend(nd::terms_for(m, self.me));
+                if let Some(t) = self.inbox.usable_terms(m, self.me) {
+                    all.extend(t);
+                }
             } else {
                 *stale_terms += 1;
             }
         }
         let u = self.compute_u(&p.states[self.idx], all, p.failed);
-        self.wrench_pub
-            .publish(nd::wrench_msg(&self.clock, k, &u))?;
-        self.last_tick = k;
-        Ok(())
+        self.publish_u(k, &u)
     }
+}
+
+/// Hex form of a GUID prefix.
+fn hex(p: &GuidPrefix) -> String {
+    p.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Realtime: a tick whose terms were published and whose u is still owed.

@@ -81,6 +81,11 @@ pub struct LaunchArgs {
     /// node; a node without that parameter ignores it). E.g. `--param world:markers_rate:=2`.
     #[arg(long = "param", value_name = "[NODE:]NAME:=VALUE")]
     pub params: Vec<String>,
+    /// Restart an agent process that dies, up to N times per agent (1 s after it died); the
+    /// restarted agent rejoins the run (docs/faults.md). Without it the run goes on with that
+    /// body held on the fail-safe wrench.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub respawn: u32,
 }
 
 /// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
@@ -121,13 +126,13 @@ fn parse_params(params: &[String]) -> Result<Vec<(Option<String>, String)>> {
     Ok(out)
 }
 
-static SIGNALLED: AtomicI32 = AtomicI32::new(0);
+pub(crate) static SIGNALLED: AtomicI32 = AtomicI32::new(0);
 
 extern "C" fn on_signal(sig: libc::c_int) {
     SIGNALLED.store(sig, Ordering::SeqCst);
 }
 
-fn install_signal_handlers() {
+pub(crate) fn install_signal_handlers() {
     unsafe {
         let mut sa: libc::sigaction = std::mem::zeroed();
         sa.sa_sigaction = on_signal as *const () as usize;
@@ -139,15 +144,15 @@ fn install_signal_handlers() {
 }
 
 /// One started node.
-struct Proc {
-    name: String,
-    child: Child,
-    log: PathBuf,
-    status: Option<ExitStatus>,
+pub(crate) struct Proc {
+    pub(crate) name: String,
+    pub(crate) child: Child,
+    pub(crate) log: PathBuf,
+    pub(crate) status: Option<ExitStatus>,
 }
 
 impl Proc {
-    fn pid(&self) -> i32 {
+    pub(crate) fn pid(&self) -> i32 {
         self.child.id() as i32
     }
     fn poll(&mut self) -> Option<ExitStatus> {
@@ -159,7 +164,7 @@ impl Proc {
         self.status
     }
     /// Signals the process group of this child (the child and anything it started).
-    fn signal_group(&self, sig: i32) {
+    pub(crate) fn signal_group(&self, sig: i32) {
         if self.status.is_none() {
             unsafe {
                 libc::kill(-self.pid(), sig);
@@ -168,7 +173,7 @@ impl Proc {
     }
 }
 
-fn describe(st: &ExitStatus) -> String {
+pub(crate) fn describe(st: &ExitStatus) -> String {
     match (st.code(), st.signal()) {
         (Some(c), _) => format!("exited with code {c}"),
         (None, Some(s)) => format!("killed by signal {s}"),
@@ -177,7 +182,7 @@ fn describe(st: &ExitStatus) -> String {
 }
 
 /// The last lines of a log that look like errors (or just the last lines).
-fn log_tail(path: &Path, lines: usize) -> String {
+pub(crate) fn log_tail(path: &Path, lines: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let errors: Vec<&str> = text
         .lines()
@@ -200,7 +205,13 @@ fn log_tail(path: &Path, lines: usize) -> String {
         .join("\n")
 }
 
-fn spawn(name: &str, program: &Path, args: &[String], log: &Path, domain: u16) -> Result<Proc> {
+pub(crate) fn spawn(
+    name: &str,
+    program: &Path,
+    args: &[String],
+    log: &Path,
+    domain: u16,
+) -> Result<Proc> {
     let file = OpenOptions::new()
         .create(true)
         .write(true)
@@ -386,6 +397,12 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     let mut procs: Vec<Proc> = Vec::with_capacity(n + 1);
     let started = Instant::now();
     let ros_params = parse_params(&args.params)?;
+    let agent_args = |id: u32| {
+        let mut aargs = common.clone();
+        aargs.extend(["--id".to_string(), id.to_string()]);
+        aargs.extend(ros_params_for(&ros_params, &format!("agent_{id}")));
+        aargs
+    };
     let mut spawn_all = || -> Result<()> {
         let mut wargs = common.clone();
         wargs.extend(["--out".to_string(), args.out.display().to_string()]);
@@ -401,14 +418,11 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             domain,
         )?);
         for a in &s.agents {
-            let mut aargs = common.clone();
-            aargs.extend(["--id".to_string(), a.id.to_string()]);
             let name = format!("agent_{}", a.id);
-            aargs.extend(ros_params_for(&ros_params, &name));
             procs.push(spawn(
                 &format!("/{name}"),
                 &agent_bin,
-                &aargs,
+                &agent_args(a.id),
                 &logs.join(format!("{name}.log")),
                 domain,
             )?);
@@ -442,6 +456,10 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     };
     let mut last_print = Instant::now();
     let mut failures: Vec<String> = Vec::new();
+    // Agents that died while the run went on, and the restarts (--respawn).
+    let mut lost_agents: Vec<String> = Vec::new();
+    let mut died: Vec<Option<Instant>> = vec![None; n];
+    let mut respawned: Vec<u32> = vec![0; n];
     let mut interrupted = 0;
     // When something ended that ends the run: give the others a moment to finish on their own.
     let mut ending: Option<Instant> = None;
@@ -453,17 +471,51 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             break;
         }
         let world_status = procs[0].poll();
-        for p in procs.iter_mut().skip(1) {
-            if let Some(st) = p.poll() {
-                let msg = format!("{} {}", p.name, describe(&st));
-                if !st.success()
-                    && !failures
-                        .iter()
-                        .any(|f| f.starts_with(&format!("{} ", p.name)))
-                {
-                    failures.push(msg);
-                    ending.get_or_insert_with(Instant::now);
+        for i in 1..procs.len() {
+            let Some(st) = procs[i].poll() else { continue };
+            if st.success() {
+                continue;
+            }
+            if ending.is_some() || world_status.is_some() {
+                // The run is ending anyway: an agent failing now is reported with it.
+                let name = format!("{} ", procs[i].name);
+                if !failures.iter().any(|f| f.starts_with(&name)) && died[i - 1].is_none() {
+                    failures.push(format!("{} {}", procs[i].name, describe(&st)));
                 }
+                continue;
+            }
+            // An agent died mid-run: the world holds its body on the fail-safe wrench and the
+            // others go on; with --respawn it is started again and rejoins.
+            if died[i - 1].is_none() {
+                let at = progress
+                    .last
+                    .map_or(String::new(), |(k, _, t, _, _)| format!(" after tick {k} (t = {t:.2} s)"));
+                let msg = format!("{} {}{at}", procs[i].name, describe(&st));
+                eprintln!(
+                    "{}!! {msg}: the world holds its body on the fail-safe wrench; the run goes on",
+                    if tty { "\n" } else { "" }
+                );
+                lost_agents.push(msg);
+                died[i - 1] = Some(Instant::now());
+            }
+            let restarts = respawned[i - 1];
+            if restarts < args.respawn
+                && died[i - 1].is_some_and(|t| t.elapsed() > Duration::from_secs(1))
+            {
+                let a = &s.agents[i - 1];
+                let name = format!("agent_{}", a.id);
+                let log = logs.join(format!("{name}.restart{}.log", restarts + 1));
+                let p = spawn(&format!("/{name}"), &agent_bin, &agent_args(a.id), &log, domain)?;
+                eprintln!(
+                    "restarted /{name} (restart {} of {}, pid {}, log {})",
+                    restarts + 1,
+                    args.respawn,
+                    p.pid(),
+                    log.display()
+                );
+                procs[i] = p;
+                respawned[i - 1] += 1;
+                died[i - 1] = None;
             }
         }
         if let Some(st) = world_status {
@@ -553,6 +605,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     if !args.quiet {
         if let Ok(table) = std::fs::read_to_string(args.out.join("summary.txt")) {
             println!("{table}");
+        }
+        for l in &lost_agents {
+            println!("!! agent process lost during the run: {l} (see summary.json \"faults\")");
         }
         println!(
             "distributed run: {} processes, {} ticks in {:.2} s; wrote {}/summary.json, trajectory.csv, logs/",

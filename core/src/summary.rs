@@ -2,8 +2,10 @@
 //! keys) and the human table printed at the end of a run.
 
 use crate::monitor::Spec;
+use crate::scenario::AgentId;
 use crate::world::World;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::fmt::Write;
 
 /// How the run was made.
@@ -35,6 +37,64 @@ pub struct Summary {
     pub violations: Vec<ViolationSummary>,
     /// Set when the formation did not converge: why (a stall in a local minimum, or still moving).
     pub convergence: Convergence,
+    /// Distributed runs: what went wrong on the wire and with the processes (absent in-process).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<Faults>,
+}
+
+/// What the world node saw go wrong during a distributed run (docs/faults.md).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Faults {
+    /// An agent counted lost (no valid u_i in time, or it reported FAILED, or it left the DDS
+    /// graph): its body was held on the fail-safe wrench from then on, until it rejoined.
+    pub lost: Vec<FaultEvent>,
+    /// A lost agent's controller back in the loop (a restarted process, or a late one).
+    pub rejoined: Vec<FaultEvent>,
+    /// Per agent, the control ticks its body spent on the fail-safe wrench.
+    pub fail_safe_ticks: Vec<AgentCount>,
+    /// Wrench samples rejected by kind: `non_finite`, `over_bound`, `foreign_writer`,
+    /// `stale_tick`, `future_tick`, `bad_stamp`. Never integrated.
+    pub rejected_wrenches: BTreeMap<String, u64>,
+    /// Processes seen publishing an agent's wrench beside the accepted one.
+    pub duplicate_controllers: Vec<Duplicate>,
+    /// The actuator bound in force: a wrench with a component above it is rejected [N, N m].
+    pub max_wrench: f64,
+}
+
+impl Faults {
+    /// True when nothing at all went wrong.
+    pub fn is_clean(&self) -> bool {
+        self.lost.is_empty()
+            && self.rejoined.is_empty()
+            && self.fail_safe_ticks.iter().all(|c| c.ticks == 0)
+            && self.rejected_wrenches.values().all(|c| *c == 0)
+            && self.duplicate_controllers.is_empty()
+    }
+}
+
+/// One agent's fault event at a tick.
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultEvent {
+    pub id: AgentId,
+    pub tick: u64,
+    pub t: f64,
+    pub reason: String,
+}
+
+/// A per-agent count.
+#[derive(Debug, Clone, Serialize)]
+pub struct AgentCount {
+    pub id: AgentId,
+    pub ticks: u64,
+}
+
+/// A second process publishing an agent's wrench.
+#[derive(Debug, Clone, Serialize)]
+pub struct Duplicate {
+    pub id: AgentId,
+    /// DDS GUID prefix (hex) of the rejected process.
+    pub participant: String,
+    pub tick: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -207,6 +267,7 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
             })
             .collect(),
         convergence,
+        faults: None,
     }
 }
 
@@ -271,6 +332,47 @@ fn convergence(
                  {tol:e} and still decreasing (from {earlier:.3e}); a longer t_final may converge"
             ),
         )
+    }
+}
+
+impl Faults {
+    fn table(&self, o: &mut String) {
+        let _ = writeln!(o, "\n  faults (docs/faults.md)");
+        for e in &self.lost {
+            let _ = writeln!(
+                o,
+                "  !! /agent_{} LOST at tick {} (t = {:.2} s): {}; its body held on the fail-safe wrench",
+                e.id, e.tick, e.t, e.reason
+            );
+        }
+        for e in &self.rejoined {
+            let _ = writeln!(
+                o,
+                "  /agent_{} rejoined at tick {} (t = {:.2} s): {}",
+                e.id, e.tick, e.t, e.reason
+            );
+        }
+        for c in self.fail_safe_ticks.iter().filter(|c| c.ticks > 0) {
+            let _ = writeln!(
+                o,
+                "  /agent_{}: {} ticks on the fail-safe wrench",
+                c.id, c.ticks
+            );
+        }
+        for (kind, n) in self.rejected_wrenches.iter().filter(|(_, n)| **n > 0) {
+            let _ = writeln!(
+                o,
+                "  !! {n} wrench message(s) rejected: {kind} (bound {:e})",
+                self.max_wrench
+            );
+        }
+        for d in &self.duplicate_controllers {
+            let _ = writeln!(
+                o,
+                "  !! two processes claim /agent_{}: participant {} rejected (first seen at tick {})",
+                d.id, d.participant, d.tick
+            );
+        }
     }
 }
 
@@ -354,6 +456,9 @@ impl Summary {
         }
         if !self.convergence.converged {
             let _ = writeln!(o, "  !! {}", self.convergence.message);
+        }
+        if let Some(f) = self.faults.as_ref().filter(|f| !f.is_clean()) {
+            f.table(&mut o);
         }
         let _ = writeln!(
             o,

@@ -709,6 +709,11 @@ pub mod formation_msgs {
         pub x: [f64; 6],
         /// `[vx, vy, vz, wx, wy, wz]`, angular velocity in the inertial frame
         pub v: [f64; 6],
+        /// The agent's controller is in the loop (false: lost, the world holds the body on the
+        /// fail-safe wrench).
+        pub active: bool,
+        /// GUID prefix of the process whose u_i and gradient terms are accepted (zero: none yet).
+        pub controller: [u8; 12],
     }
     ros_message!(AgentState, "formation_msgs", "AgentState");
 

@@ -35,11 +35,13 @@ fn encoding_is_the_wire_encoding() {
         id: 3,
         x: [0.1, -0.2, 0.3, 1e-300, -0.0, 3.5],
         v: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        active: true,
+        controller: [7; 12],
     };
     let bytes = encode(&m).unwrap();
     assert_eq!(&bytes[..4], &CDR_LE_HEADER);
-    // 136 bytes of ROS 2 layout (see ros_shell/tests/cdr_layout.rs) after the header.
-    assert_eq!(bytes.len(), 4 + 136);
+    // 149 bytes of ROS 2 layout (see ros_shell/tests/cdr_layout.rs) after the header.
+    assert_eq!(bytes.len(), 4 + 149);
     let wire = cdr_encoding::to_vec::<AgentState, LittleEndian>(&m).unwrap();
     assert_eq!(&bytes[4..], &wire[..]);
     let back: AgentState = decode(&bytes).unwrap();

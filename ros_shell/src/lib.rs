@@ -39,6 +39,7 @@ pub use ros2_client;
 pub mod node;
 pub mod params;
 pub mod ros_args;
+pub mod stats;
 
 pub mod qos {
     //! The QoS profiles of every topic. See `docs/distributed.md` ("QoS").
@@ -199,6 +200,7 @@ pub struct Pub<M: RosMessage> {
 impl<M: RosMessage> Pub<M> {
     /// Publishes; an error names the topic.
     pub fn publish(&self, msg: M) -> Result<()> {
+        stats::count_published(&msg);
         self.inner
             .publish(msg)
             .map_err(|e| anyhow!("publish on {} failed: {e:?}", self.topic))
@@ -231,6 +233,12 @@ impl<M: RosMessage> Sub<M> {
     /// of them on a periodic sweep: draining every subscription on every wake-up costs
     /// O(N^2) reads per agent and tick, which dominated the tick time at 32 agents.
     pub fn take_all(&self) -> Result<Vec<M>> {
+        Ok(self.take_all_from()?.into_iter().map(|(m, _)| m).collect())
+    }
+
+    /// Like [`Sub::take_all`], each sample with the participant (process) that wrote it, so
+    /// that a node can tell a second process on the same topic from the one it knows.
+    pub fn take_all_from(&self) -> Result<Vec<(M, GuidPrefix)>> {
         {
             let mut r = self.readiness.borrow_mut();
             let signalled = r.ready.get(self.token).copied().unwrap_or(true);
@@ -241,14 +249,17 @@ impl<M: RosMessage> Sub<M> {
                 *x = false;
             }
         }
-        self.take_unconditionally()
+        self.take_from_unconditionally()
     }
 
-    fn take_unconditionally(&self) -> Result<Vec<M>> {
+    fn take_from_unconditionally(&self) -> Result<Vec<(M, GuidPrefix)>> {
         let mut out = Vec::new();
         loop {
             match self.inner.take() {
-                Ok(Some((m, _info))) => out.push(m),
+                Ok(Some((m, info))) => {
+                    stats::count_received(&m);
+                    out.push((m, prefix_of(&GUID::from(info.publisher_gid()))));
+                }
                 Ok(None) => return Ok(out),
                 Err(e) => return Err(anyhow!("receive on {} failed: {e:?}", self.topic)),
             }

@@ -80,14 +80,30 @@ fn arr(v: &Vector6<f64>) -> [f64; 6] {
 }
 
 /// The wire form of agent `id`'s exact state at tick `tick`.
-pub fn state_msg(clock: &TickClock, tick: u64, id: AgentId, st: &AgentState) -> fm::AgentState {
+/// A `formation_msgs/AgentState`; `active` and `controller` as the world's roster has them
+/// (see `msg/AgentState.msg`).
+pub fn state_msg(
+    clock: &TickClock,
+    tick: u64,
+    id: AgentId,
+    st: &AgentState,
+    active: bool,
+    controller: crate::GuidPrefix,
+) -> fm::AgentState {
     fm::AgentState {
         header: header(clock.stamp(tick), "world"),
         tick,
         id,
         x: arr(&st.x),
         v: arr(&st.v),
+        active,
+        controller,
     }
+}
+
+/// Every number of a state message is finite.
+pub fn state_is_finite(m: &fm::AgentState) -> bool {
+    m.x.iter().chain(&m.v).all(|v| v.is_finite())
 }
 
 /// The state carried by a message (bit for bit).

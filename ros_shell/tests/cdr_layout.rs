@@ -32,10 +32,13 @@ fn agent_state_is_exact_and_has_the_ros_layout() {
             1e308,
         ],
         v: [1.0 / 3.0, 2.0, -7.25, 5e-324, 0.3, -0.7],
+        active: true,
+        controller: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
     };
     // header: stamp 8 + frame_id (4 + "world\0") = 18; pad to 24; tick 8 = 32; id 4 = 36;
-    // pad to 40; x 48 = 88; v 48 = 136. No length prefix on the fixed arrays.
-    assert_eq!(round_trip(&m), 136);
+    // pad to 40; x 48 = 88; v 48 = 136; active 1 = 137; controller 12 = 149. No length
+    // prefix on the fixed arrays.
+    assert_eq!(round_trip(&m), 149);
     let bytes = to_vec::<AgentState, LittleEndian>(&m).unwrap();
     let (back, _) = from_bytes::<AgentState, LittleEndian>(&bytes).unwrap();
     for (a, b) in back.x.iter().chain(&back.v).zip(m.x.iter().chain(&m.v)) {

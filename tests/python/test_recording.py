@@ -411,9 +411,18 @@ def test_launch_record_matches_the_trajectory(launched):
 
 def test_launch_and_simulate_record_the_same_bytes(simulated, launched):
     """Topic by topic, the distributed run carried exactly the messages the in-process
-    recording holds (same CDR bytes, same times)."""
+    recording holds (same CDR bytes, same times). The one exception: the last field of an
+    AgentState, `controller` (12 bytes), is the DDS GUID prefix of the agent process the world
+    accepts u_i from; in-process there is none (all zero)."""
     sim, net = simulated[1], launched[1]
+
+    def comparable(topic, raw):
+        return raw[:-12] if topic.endswith("/state") else raw
+
     for topic, msgs in sim.messages.items():
-        a = [(t, raw) for t, _, _, raw in msgs]
-        b = [(t, raw) for t, _, _, raw in net.messages[topic]]
+        a = [(t, comparable(topic, raw)) for t, _, _, raw in msgs]
+        b = [(t, comparable(topic, raw)) for t, _, _, raw in net.messages[topic]]
         assert a == b, topic
+        if topic.endswith("/state"):
+            assert all(raw[-12:] == bytes(12) for _, _, _, raw in msgs), topic
+            assert all(raw[-12:] != bytes(12) for _, _, _, raw in net.messages[topic]), topic

@@ -35,7 +35,7 @@
 //!
 //! * `three_hosts_lockstep_paper_converges_and_equals_simulate`;
 //! * `lockstep_waits_while_a_host_is_cut_off_and_resumes_bit_identical` (cable out for 1 s);
-//! * `lockstep_names_the_agents_of_a_host_cut_off_longer_than_the_tick_timeout`;
+//! * `lockstep_agents_of_a_host_cut_off_longer_than_the_tick_timeout_are_held_and_rejoin`;
 //! * `realtime_a_host_cut_off_for_one_second_is_held_safe_and_the_run_converges`.
 //!
 //! The sweep that finds where the realtime run stops being safe is `sweep_realtime_loss_delay`
@@ -1024,49 +1024,51 @@ fn lockstep_waits_while_a_host_is_cut_off_and_resumes_bit_identical() {
 }
 
 #[test]
-fn lockstep_names_the_agents_of_a_host_cut_off_longer_than_the_tick_timeout() {
+fn lockstep_agents_of_a_host_cut_off_longer_than_the_tick_timeout_are_held_and_rejoin() {
     let _cpu = cpu();
+    let dir = scratch("faults-lan-lockstep-lost-in");
+    let scenario = paper_with_t_final(&dir, 60.0);
     let lan = three_host_lan();
     let out = scratch("faults-lan-lockstep-lost");
-    let mut run = start_on_lan(&lan, &config("paper.yaml"), &out, &["--tick-timeout", "1"]);
+    let mut run = start_on_lan(&lan, &scenario, &out, &["--tick-timeout", "1"]);
     run.wait_progress(300, Duration::from_secs(60));
     lan.set_link(2, false);
-    let cut = Instant::now();
-    // The world gives up after the agents' report (1 s) or its own timeout (2 s).
-    let gave_up = eventually(Duration::from_secs(6), || run.world.poll().is_some());
-    let world_after = cut.elapsed();
-    std::thread::sleep(Duration::from_millis(500));
+    // Agents 1-2 go on without the terms of 3-4 after 1 s; the world counts 3-4 lost after
+    // 2 s and steps on with their bodies on the fail-safe wrench.
+    std::thread::sleep(Duration::from_millis(3000));
     lan.set_link(2, true);
-    let ended = run.wait(Duration::from_secs(30));
-    let all_after = cut.elapsed();
+    let ended = run.wait(Duration::from_secs(90));
     let logs = run.logs();
     let world_log = run.log("world");
     drop(run);
-    assert!(
-        gave_up,
-        "the world did not stop within 6 s of the cut:\n{logs}"
-    );
-    assert_eq!(ended.world, Some(1), "{ended:?}\n{logs}");
-    // Either its own timeout names the first lost agent it waits for, or it relays the
-    // agents' report naming both; which comes first depends on timing.
-    assert!(
-        world_log.contains("/agent_3") || world_log.contains("/agent_4"),
-        "the world does not name the lost agents:\n{world_log}"
-    );
-    // Every agent stops, with an error: the reachable ones on the world's FAILED, the cut-off
-    // ones when no state comes for tick_timeout + 5 s.
-    for (id, code) in &ended.agents {
-        assert_eq!(*code, Some(1), "agent {id}: {ended:?}\n{logs}");
-    }
-    assert!(
-        !out.join("summary.json").exists(),
-        "a failed run wrote a summary"
-    );
+    assert_eq!(ended.world, Some(0), "{ended:?}\n{logs}");
+    assert!(ended.agents.iter().all(|(_, c)| *c == Some(0)), "{ended:?}\n{logs}");
+    let s = summary(&out);
+    let f = &s["faults"];
+    let ids = |k: &str| -> Vec<u64> {
+        let mut v: Vec<u64> = f[k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["id"].as_u64().unwrap())
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    assert_eq!(ids("lost"), [3, 4], "{f}\n{world_log}");
+    // Back on the wire, their late answers bring them back into the loop.
+    assert_eq!(ids("rejoined"), [3, 4], "{f}\n{world_log}");
+    assert_converged(&s, 1e-3);
     assert_no_process_left(&lan_hosts(&lan));
+    let held: Vec<u64> = f["fail_safe_ticks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["ticks"].as_u64().unwrap())
+        .collect();
     eprintln!(
-        "lockstep, host of agents 3-4 cut off (tick timeout 1 s): the world exited 1 after \
-         {world_after:.2?} naming /agent_3 and /agent_4; the last process ended {all_after:.1?} \
-         after the cut"
+        "lockstep, host of agents 3-4 cut off for 3 s (tick timeout 1 s): lost and rejoined; \
+         fail-safe ticks per agent {held:?}; converged, all six specs held"
     );
 }
 

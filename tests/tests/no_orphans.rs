@@ -2,13 +2,15 @@
 //! and a process lost in lockstep is reported by name (never a silent hang).
 //!
 //! * Ctrl-C (SIGINT) to `formation launch`: every child is stopped, exit 130;
-//! * an agent killed with SIGKILL mid-run: the launcher notices, stops everyone, exit 3 and
-//!   names the dead agent;
+//! * an agent killed with SIGKILL mid-run (realtime, `--respawn 1`): the launcher names it, the
+//!   world holds its body on the fail-safe wrench, the launcher restarts it, it rejoins, the
+//!   run converges with all six specs, and no process is left;
+//! * the world killed with SIGKILL: the launcher names it, stops everyone, exit 3;
 //! * the launcher itself killed with SIGKILL (no chance to clean up): the children die through
 //!   `PR_SET_PDEATHSIG`;
-//! * processes started by hand (no launcher), lockstep, one agent SIGKILLed: the world stops
-//!   within the tick timeout and names the lost agent;
 //! * an invalid scenario is refused before any process starts.
+//!
+//! The faults of processes started by hand are in `process_faults.rs`.
 
 use formation_tests::*;
 use std::io::{BufRead, BufReader};
@@ -20,12 +22,17 @@ use std::time::Duration;
 /// A `formation launch` running in the background (realtime paper run: 30 s of wall time,
 /// long enough to interfere with), its stderr collected as it comes.
 struct Running {
+    _cpu: std::sync::MutexGuard<'static, ()>,
     child: Child,
     stderr: Arc<Mutex<String>>,
     out: std::path::PathBuf,
 }
 
-fn start_realtime(name: &str) -> Running {
+/// One run at a time: a realtime run that must converge needs the cores (2 here).
+static CPU: Mutex<()> = Mutex::new(());
+
+fn start_realtime(name: &str, extra: &[&str]) -> Running {
+    let cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
     let out = scratch(name);
     let mut c = netns(&bin("formation"));
     c.arg("launch")
@@ -33,6 +40,7 @@ fn start_realtime(name: &str) -> Running {
         .arg("--out")
         .arg(&out)
         .args(["--clock", "realtime"])
+        .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
@@ -47,7 +55,12 @@ fn start_realtime(name: &str) -> Running {
             s.push('\n');
         }
     });
-    Running { child, stderr, out }
+    Running {
+        _cpu: cpu,
+        child,
+        stderr,
+        out,
+    }
 }
 
 impl Running {
@@ -89,7 +102,7 @@ fn assert_all_gone(pids: &[(String, i32)], within: Duration) {
 
 #[test]
 fn ctrl_c_stops_every_process() {
-    let mut r = start_realtime("ctrl-c");
+    let mut r = start_realtime("ctrl-c", &[]);
     let pids = r.wait_running();
     unsafe {
         libc::kill(r.child.id() as i32, libc::SIGINT);
@@ -111,8 +124,8 @@ fn ctrl_c_stops_every_process() {
 }
 
 #[test]
-fn a_killed_agent_stops_the_run_and_every_process() {
-    let mut r = start_realtime("kill-agent");
+fn a_killed_agent_is_held_safe_restarted_and_rejoins() {
+    let mut r = start_realtime("kill-agent", &["--respawn", "1", "--tick-timeout", "1"]);
     let pids = r.wait_running();
     let (_, victim) = pids.iter().find(|(n, _)| n == "/agent_2").unwrap();
     unsafe {
@@ -120,26 +133,60 @@ fn a_killed_agent_stops_the_run_and_every_process() {
     }
     let st = wait_bounded(
         &mut r.child,
-        Duration::from_secs(30),
+        Duration::from_secs(90),
         "launcher after an agent died",
     );
     let err = r.stderr();
-    assert_eq!(
-        st.code(),
-        Some(3),
-        "exit status after an agent died:\n{err}"
-    );
     assert!(err.contains("/agent_2 killed by signal 9"), "{err}");
-    assert_all_gone(&pids, Duration::from_millis(200));
+    assert!(err.contains("restarted /agent_2"), "{err}");
+    let s = summary(&r.out);
+    let f = &s["faults"];
+    assert_eq!(f["lost"][0]["id"], 2, "{f}");
+    assert_eq!(f["rejoined"][0]["id"], 2, "{f}");
     assert!(
-        !r.out.join("summary.json").exists(),
-        "a failed run wrote a summary"
+        f["lost"][0]["tick"].as_u64() < f["rejoined"][0]["tick"].as_u64(),
+        "{f}"
     );
+    let held = f["fail_safe_ticks"][1]["ticks"].as_u64().unwrap();
+    assert!(held > 0, "{f}");
+    assert_converged(&s, 1e-3);
+    assert_eq!(st.code(), Some(0), "{err}");
+    // The restarted process (not in the first launch line) is gone too.
+    let restarted: Vec<(String, i32)> = err
+        .lines()
+        .filter_map(|l| {
+            let pid = l.strip_prefix("restarted /agent_2 ")?.split("pid ").nth(1)?;
+            Some(("/agent_2 (restarted)".to_string(), pid.split(',').next()?.parse().ok()?))
+        })
+        .collect();
+    assert_eq!(restarted.len(), 1, "{err}");
+    assert_all_gone(&pids, Duration::from_millis(200));
+    assert_all_gone(&restarted, Duration::from_millis(200));
+}
+
+#[test]
+fn a_killed_world_is_named_and_every_process_stops() {
+    let mut r = start_realtime("kill-world", &[]);
+    let pids = r.wait_running();
+    let (_, world) = pids.iter().find(|(n, _)| n == "/world").unwrap();
+    unsafe {
+        libc::kill(*world, libc::SIGKILL);
+    }
+    let st = wait_bounded(
+        &mut r.child,
+        Duration::from_secs(30),
+        "launcher after the world died",
+    );
+    let err = r.stderr();
+    assert_eq!(st.code(), Some(3), "{err}");
+    assert!(err.contains("/world killed by signal 9"), "{err}");
+    assert_all_gone(&pids, Duration::from_millis(200));
+    assert!(!r.out.join("summary.json").exists());
 }
 
 #[test]
 fn killing_the_launcher_leaves_no_orphans() {
-    let mut r = start_realtime("kill-launcher");
+    let mut r = start_realtime("kill-launcher", &[]);
     let pids = r.wait_running();
     unsafe {
         libc::kill(r.child.id() as i32, libc::SIGKILL);
@@ -147,56 +194,6 @@ fn killing_the_launcher_leaves_no_orphans() {
     let _ = wait_bounded(&mut r.child, Duration::from_secs(5), "killed launcher");
     // PR_SET_PDEATHSIG sends SIGTERM to every child; they leave the DDS graph and exit.
     assert_all_gone(&pids, Duration::from_secs(10));
-}
-
-#[test]
-fn a_lost_agent_is_reported_by_name_in_lockstep() {
-    // The paper's scenario, long enough (300 s of simulated time) to kill an agent mid-run.
-    let yaml = std::fs::read_to_string(config("paper.yaml")).unwrap();
-    let (mut s, report) = formation_core::validate::load(&yaml, "paper.yaml").unwrap();
-    assert!(report.is_ok());
-    s.t_final = 300.0;
-    let dir = scratch("lost-agent");
-    let scenario = dir.join("long.yaml");
-    std::fs::write(&scenario, s.to_yaml()).unwrap();
-    let script = format!(
-        r#"S="{sc}"; O="{out}"
-for id in 1 2 3 4; do
-  "$B/agent_node" --scenario "$S" --id $id --tick-timeout 2 2>"$O/agent_$id.log" &
-  eval "A$id=\$!"
-done
-"$B/world_node" --scenario "$S" --out "$O" --tick-timeout 2 >"$O/world.out" 2>"$O/world.log" &
-W=$!
-i=0
-until grep -q PROGRESS "$O/world.log" || [ $i -ge 600 ]; do sleep 0.05; i=$((i+1)); done
-kill -9 $A3
-wait $W; echo "world_exit=$?"
-for id in 1 2 4; do eval "wait \$A$id"; echo "agent_${{id}}_exit=$?"; done
-"#,
-        sc = scenario.display(),
-        out = dir.display()
-    );
-    let o = run_bounded(
-        &mut netns_script(&script),
-        Duration::from_secs(60),
-        "hand-started nodes",
-    );
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    let world_log = std::fs::read_to_string(dir.join("world.log")).unwrap();
-    assert!(
-        stdout.contains("world_exit=1"),
-        "{}\n--- world.log\n{world_log}",
-        text(&o)
-    );
-    assert!(
-        world_log.contains("/agent_3"),
-        "the world's log does not name the lost agent:\n{world_log}"
-    );
-    assert!(!dir.join("summary.json").exists());
-    // The surviving agents stop too, reporting either the lost peer or the world's failure.
-    for id in [1, 2, 4] {
-        assert!(stdout.contains(&format!("agent_{id}_exit=1")), "{stdout}");
-    }
 }
 
 #[test]

@@ -28,6 +28,8 @@ use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
+use roster::{Offer, Roster};
+use ros_shell::stats::Phases;
 use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -35,6 +37,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 mod params;
+mod roster;
 mod viz;
 
 #[derive(Parser, Debug)]
@@ -126,12 +129,20 @@ struct WorldNode {
     status_subs: Vec<Sub<NodeStatus>>,
     /// Latest status of each agent.
     agent_status: Vec<Option<NodeStatus>>,
+    /// The process that sent each agent's first READY: its controller at tick 0.
+    ready_from: Vec<Option<GuidPrefix>>,
     /// Remote participant -> node name, learnt from who writes which topic.
     participants: HashMap<GuidPrefix, String>,
     /// `--record`: the MCAP recorder (and its gradient-term subscriptions).
     rec: Option<formation_record::node::WorldRecorder>,
     /// `/tf`, `/world/markers`, `/diagnostics`.
     viz: RefCell<viz::Viz>,
+    /// Who is in the loop, whose wrenches are accepted, what was rejected.
+    roster: Roster,
+    /// Wall time per phase of the tick loop (the `STATS` line).
+    phases: Phases,
+    /// Rejected wrenches logged so far (the log is rate-limited).
+    warned_rejects: u64,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -186,12 +197,22 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 rec.complete_terms(&mut node.sh, args.clock, Duration::from_secs(2));
             }
             let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
-            let summary = w.summary(RunMeta {
+            let mut summary = w.summary(RunMeta {
                 mode: "distributed".into(),
                 clock: args.clock.as_str().into(),
                 wall_s: wall.as_secs_f64(),
                 processes: node.ids.len() as u32 + 1,
             });
+            summary.faults = Some(node.roster.faults());
+            ros_shell::stats::print_line(
+                "/world",
+                w.tick(),
+                &node.phases,
+                serde_json::json!({
+                    "rejected_wrenches": node.roster.rejected_total(),
+                    "lost": summary.faults.as_ref().map_or(0, |f| f.lost.len()),
+                }),
+            );
             write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
             write(&args.out.join("trajectory.csv"), &w.trajectory_csv())?;
             write(&args.out.join("scenario.yaml"), &node.s.to_yaml())?;
@@ -276,6 +297,7 @@ impl WorldNode {
         let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
+        let roster = Roster::new(&ids, sh.params.f64("max_wrench"));
         Ok(WorldNode {
             s,
             clock,
@@ -289,9 +311,13 @@ impl WorldNode {
             wrench_subs,
             status_subs,
             agent_status: vec![None; n],
+            ready_from: vec![None; n],
             participants: HashMap::new(),
             rec: None,
             viz,
+            roster,
+            phases: Phases::new(&["publish", "wait_u", "physics"]),
+            warned_rejects: 0,
         })
     }
 
@@ -312,35 +338,58 @@ impl WorldNode {
         Ok(())
     }
 
-    /// Reads the agents' status topics; an agent that reports FAILED aborts the run.
-    fn poll_agent_status(&mut self) -> Result<(), Abort> {
+    /// Reads the agents' status topics; returns the agents that reported FAILED, with why.
+    fn poll_agent_status(&mut self) -> Result<Vec<(usize, String)>, Abort> {
+        let mut failed = Vec::new();
         for (i, sub) in self.status_subs.iter().enumerate() {
-            for m in sub.take_all()? {
+            for (m, writer) in sub.take_all_from()? {
                 if let Some(rec) = &self.rec {
                     rec.put(&sub.topic, &m, m.header.stamp);
                 }
-                let failed = (m.state == NodeStatus::FAILED)
-                    .then(|| format!("{} failed: {}", m.node, m.message));
-                self.agent_status[i] = Some(m);
-                if let Some(msg) = failed {
-                    return Err(Abort::Failed(msg));
+                // A rejected duplicate says goodbye too: only the controller speaks for i.
+                let c = self.roster.controller(i);
+                if c != GuidPrefix::default() && c != writer {
+                    continue;
                 }
+                if m.state == NodeStatus::FAILED {
+                    failed.push((i, format!("{} reported FAILED: {}", m.node, m.message)));
+                }
+                if m.state == NodeStatus::READY {
+                    self.ready_from[i].get_or_insert(writer);
+                }
+                self.agent_status[i] = Some(m);
             }
         }
-        Ok(())
+        Ok(failed)
     }
 
-    /// Learns which remote participant is which agent (from the writers of its wrench topic).
+    /// Before tick 0 an agent that fails aborts the run.
+    fn poll_agent_status_or_abort(&mut self) -> Result<(), Abort> {
+        match self.poll_agent_status()?.into_iter().next() {
+            Some((_, msg)) => Err(Abort::Failed(msg)),
+            None => Ok(()),
+        }
+    }
+
+    /// Learns which remote participant is which agent (from the writers of its wrench topic);
+    /// the process that said READY for an agent is its controller at tick 0.
     fn learn_participants(&mut self) {
         let d = self.sh.discovery();
-        for &id in &self.ids {
-            for p in d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH))) {
-                self.participants.insert(p, format!("/agent_{id}"));
+        for (i, &id) in self.ids.iter().enumerate() {
+            let writers = d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH)));
+            for p in &writers {
+                self.participants.insert(*p, format!("/agent_{id}"));
+            }
+            match self.ready_from[i] {
+                Some(p) => self.roster.pin(i, p),
+                None => warn!(
+                    "/world: no READY sender known for /agent_{id}; the first u decides which process is /agent_{id}"
+                ),
             }
         }
     }
 
-    /// A remote agent the DDS layer lost aborts the run, naming it.
+    /// Before tick 0, a remote agent the DDS layer lost aborts the run, naming it.
     fn check_lost(&mut self, what: &str) -> Result<(), Abort> {
         for lost in self.sh.lost_participants() {
             if let Some(name) = self.participants.get(&lost.participant) {
@@ -351,6 +400,71 @@ impl WorldNode {
             }
         }
         Ok(())
+    }
+
+    /// While running: agents whose process reported FAILED or left the DDS graph are lost.
+    fn notice_lost_agents(&mut self, w: &World) -> Result<(), Abort> {
+        let mut gone: Vec<(usize, String)> = self.poll_agent_status()?;
+        for lost in self.sh.lost_participants() {
+            for i in 0..self.ids.len() {
+                if self.roster.has_controller(i, &lost.participant) {
+                    gone.push((i, format!("its process left the DDS graph ({})", lost.reason)));
+                }
+            }
+        }
+        for (i, why) in gone {
+            self.lose(w, i, why)?;
+        }
+        Ok(())
+    }
+
+    /// Agent i is lost at the current tick: logged, reported in the summary, its body on the
+    /// fail-safe wrench until it rejoins. Every agent lost ends the run.
+    fn lose(&mut self, w: &World, i: usize, why: String) -> Result<(), Abort> {
+        if self.roster.lose(i, w.tick(), w.time(), why.clone()) {
+            error!(
+                "/world: /agent_{} LOST at tick {} (t = {:.2} s): {why}; its body is held on the fail-safe wrench (gravity compensation and damping) while the others go on",
+                self.ids[i],
+                w.tick(),
+                w.time()
+            );
+        }
+        if self.roster.active_count() == 0 {
+            return Err(Abort::Failed(format!(
+                "every agent is lost (the last: /agent_{}: {why})",
+                self.ids[i]
+            )));
+        }
+        Ok(())
+    }
+
+    /// Agent i's controller is back in the loop.
+    fn rejoin(&mut self, w: &World, i: usize, why: &str) {
+        if self.roster.rejoin(i, w.tick(), w.time(), why.to_string()) {
+            info!(
+                "/world: /agent_{} rejoined at tick {} (t = {:.2} s): {why}",
+                self.ids[i],
+                w.tick(),
+                w.time()
+            );
+        }
+    }
+
+    /// Logs a rejected wrench (the first 20, then every 1000th).
+    fn log_reject(&mut self, i: usize, offer: &Offer, k: u64) {
+        self.warned_rejects += 1;
+        let n = self.warned_rejects;
+        if n <= 20 || n % 1000 == 0 {
+            let what = match offer {
+                Offer::Unusable(r) => format!("unusable ({}): the body gets the fail-safe wrench", r.key()),
+                Offer::Dropped(r) => format!("dropped ({})", r.key()),
+                _ => return,
+            };
+            warn!(
+                "/world: tick {k}: a wrench for /agent_{} {what} [{n} rejected so far]",
+                self.ids[i]
+            );
+        }
     }
 
     /// Start-up: wait until every agent is READY (it has discovered every endpoint it needs)
@@ -364,7 +478,7 @@ impl WorldNode {
         loop {
             self.check_stop()?;
             self.sh.wait(Duration::from_millis(20))?;
-            self.poll_agent_status()?;
+            self.poll_agent_status_or_abort()?;
             // Reading the discovery database copies every endpoint of every participant: often
             // at first, then less (33 processes polling it every 50 ms slowed start-up).
             let every = if t0.elapsed() < Duration::from_secs(2) {
@@ -412,7 +526,7 @@ impl WorldNode {
         let until = Instant::now() + delay;
         while Instant::now() < until {
             self.check_stop()?;
-            self.poll_agent_status()?;
+            self.poll_agent_status_or_abort()?;
             self.check_lost("before tick 0")?;
             self.sh
                 .wait_until(until.min(Instant::now() + Duration::from_millis(50)))?;
@@ -468,7 +582,14 @@ impl WorldNode {
         }
         for (i, &id) in self.ids.iter().enumerate() {
             let st = &w.states()[i];
-            let m = nd::state_msg(&self.clock, k, id, st);
+            let m = nd::state_msg(
+                &self.clock,
+                k,
+                id,
+                st,
+                self.roster.is_active(i),
+                self.roster.controller(i),
+            );
             if let Some(rec) = rec {
                 rec.put(&self.state_pubs[i].topic, &m, stamp);
             }
@@ -508,7 +629,10 @@ impl WorldNode {
         );
     }
 
-    /// Lockstep: publish tick k, wait for every u_i stamped with tick k, step, repeat.
+    /// Lockstep: publish tick k, wait for the u_i stamped with tick k of every active agent,
+    /// step, repeat. An active agent without a u within the timeout is lost: its body is held
+    /// on the fail-safe wrench and the run goes on; a valid u from it (or from a restarted
+    /// process with its id) brings it back.
     fn lockstep(
         &mut self,
         w: &mut World,
@@ -519,10 +643,15 @@ impl WorldNode {
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
-        let mut u: Vec<Option<Vector6<f64>>> = vec![None; n];
+        // Per agent: None = nothing yet, Some(Some(u)) valid, Some(None) unusable.
+        let mut u: Vec<Option<Option<Vector6<f64>>>> = vec![None; n];
+        let mut revived = vec![false; n];
+        let mut last_scan = Instant::now();
         loop {
             let k = w.tick();
+            let mut lap = Instant::now();
             self.publish_tick(w)?;
+            self.phases.lap(0, &mut lap);
             self.progress(w, t0, &mut last_progress, false);
             if w.done() {
                 self.progress(w, t0, &mut last_progress, true);
@@ -530,7 +659,7 @@ impl WorldNode {
             }
             // The first tick also covers the agents' last discovery steps.
             // One second more than the agents wait for each other's terms: when an agent is lost
-            // the others report it by name first, and the world relays their report.
+            // the others go on without its terms first, and then the world stops waiting for it.
             let timeout = if k == 0 {
                 startup_timeout
             } else {
@@ -538,69 +667,137 @@ impl WorldNode {
             } + Duration::from_secs(1);
             let deadline = Instant::now() + timeout;
             u.iter_mut().for_each(|x| *x = None);
-            let mut have = 0;
-            while have < n {
+            revived.iter_mut().for_each(|x| *x = false);
+            if last_scan.elapsed() > Duration::from_secs(2) {
+                last_scan = Instant::now();
+                self.scan_for_duplicates(k);
+            }
+            loop {
                 self.check_stop()?;
-                for (i, sub) in self.wrench_subs.iter().enumerate() {
-                    for m in sub.take_all()? {
-                        if let Some(rec) = &self.rec {
-                            rec.wrench(i, &m);
-                        }
-                        let Some(tick) = self.clock.tick_of(m.header.stamp) else {
-                            return Err(Abort::Failed(format!(
-                                "/agent_{}: wrench stamp {:?} is not a tick time",
-                                self.ids[i], m.header.stamp
-                            )));
-                        };
-                        if tick == k {
-                            if u[i].is_none() {
-                                have += 1;
-                            }
-                            u[i] = Some(nd::wrench_of(&m));
-                        } else if tick > k {
-                            return Err(Abort::Failed(format!(
-                                "/agent_{} sent u for tick {tick} while the world is at tick {k}: is another \
-                                 run on ROS domain {}? Every run needs its own ROS_DOMAIN_ID",
-                                self.ids[i],
-                                self.sh.domain_id()
-                            )));
-                        }
-                    }
-                }
+                self.take_wrenches(w, |_| k..=k, |i, offer, _| match offer {
+                    Offer::Accept(x) | Offer::Adopt(x) => u[i] = Some(Some(x)),
+                    Offer::Unusable(_) => u[i] = Some(None),
+                    Offer::Revive => revived[i] = true,
+                    Offer::Dropped(_) => {}
+                })?;
                 if let Some(rec) = &self.rec {
                     rec.drain_terms();
                 }
-                if have == n {
+                let waiting = (0..n).any(|i| self.roster.is_active(i) && u[i].is_none());
+                if !waiting {
                     break;
                 }
-                self.poll_agent_status()?;
-                self.check_lost(&format!("while the world waited for u of tick {k}"))?;
+                self.notice_lost_agents(w)?;
                 if Instant::now() >= deadline {
-                    let missing: Vec<String> = self
-                        .ids
-                        .iter()
-                        .zip(&u)
-                        .filter(|(_, x)| x.is_none())
-                        .map(|(id, _)| format!("/agent_{id}"))
-                        .collect();
-                    return Err(Abort::Failed(format!(
-                        "lockstep tick {k}: no u from {} within {:.1} s (process lost or stuck)",
-                        missing.join(", "),
-                        timeout.as_secs_f64()
-                    )));
+                    for i in 0..n {
+                        if self.roster.is_active(i) && u[i].is_none() {
+                            let why = format!(
+                                "no u for tick {k} within {:.1} s (process lost or stuck)",
+                                timeout.as_secs_f64()
+                            );
+                            self.lose(w, i, why)?;
+                        }
+                    }
+                    break;
                 }
                 self.sh
                     .wait_until(deadline.min(Instant::now() + Duration::from_millis(100)))?;
             }
-            let uu: Vec<Vector6<f64>> = u.iter().map(|x| x.unwrap()).collect();
+            self.phases.lap(1, &mut lap);
+            for (i, x) in u.iter().enumerate() {
+                if matches!(x, Some(Some(_))) && !self.roster.is_active(i) {
+                    self.rejoin(w, i, &format!("a valid u for tick {k} arrived"));
+                } else if revived[i] && !self.roster.is_active(i) {
+                    self.rejoin(
+                        w,
+                        i,
+                        &format!("a process answers again (a late u); in the loop from tick {}", k + 1),
+                    );
+                }
+            }
+            let uu: Vec<Vector6<f64>> = (0..n)
+                .map(|i| match u[i] {
+                    Some(Some(x)) => x,
+                    _ => self.fail_safe(w, i),
+                })
+                .collect();
             w.step(&uu).map_err(|e| anyhow!("{e}"))?;
+            self.phases.lap(2, &mut lap);
         }
+    }
+
+    /// Looks in the DDS graph for a second live process writing an active agent's wrench topic
+    /// (a second agent_node with the same id that holds back, or a rogue that has not sent yet).
+    fn scan_for_duplicates(&mut self, k: u64) {
+        let d = self.sh.discovery();
+        for (i, &id) in self.ids.iter().enumerate() {
+            if !self.roster.is_active(i) || self.roster.controller(i) == GuidPrefix::default() {
+                continue;
+            }
+            for p in d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH))) {
+                if !self.sh.is_gone(&p) && self.roster.note_other_writer(i, p, k) {
+                    error!(
+                        "/world: two processes claim /agent_{id}: participant {} writes its wrench topic beside its controller {}; only the controller's u is used",
+                        roster::hex(&p),
+                        roster::hex(&self.roster.controller(i))
+                    );
+                }
+            }
+        }
+    }
+
+    /// The fail-safe wrench for body i (gravity compensation and damping: it brakes and
+    /// hovers), counted.
+    fn fail_safe(&mut self, w: &World, i: usize) -> Vector6<f64> {
+        self.roster.count_fail_safe(i);
+        control::fail_safe(&self.s, self.ids[i], &w.states()[i])
+    }
+
+    /// Reads every wrench topic and judges each sample with the roster; `want(i)` is the range
+    /// of ticks usable for agent i now. Rejections are counted and logged; `use_offer` gets
+    /// the verdicts.
+    fn take_wrenches(
+        &mut self,
+        w: &World,
+        want: impl Fn(usize) -> std::ops::RangeInclusive<u64>,
+        mut use_offer: impl FnMut(usize, Offer, u64),
+    ) -> Result<(), Abort> {
+        let k = w.tick();
+        for i in 0..self.ids.len() {
+            for (m, writer) in self.wrench_subs[i].take_all_from()? {
+                if let Some(rec) = &self.rec {
+                    rec.wrench(i, &m);
+                }
+                let tick = self.clock.tick_of(m.header.stamp);
+                let offer = self
+                    .roster
+                    .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
+                if let Offer::Dropped(r) = &offer {
+                    if *r == roster::Reject::ForeignWriter
+                        && self.roster.rejected(*r) == 1
+                    {
+                        error!(
+                            "/world: two processes claim /agent_{}: participant {} is not its controller {}; its wrenches are dropped (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
+                            self.ids[i],
+                            roster::hex(&writer),
+                            roster::hex(&self.roster.controller(i)),
+                            self.sh.domain_id()
+                        );
+                    }
+                }
+                self.log_reject(i, &offer, k);
+                use_offer(i, offer, tick.unwrap_or(0));
+            }
+        }
+        Ok(())
     }
 
     /// Realtime: wait for one u from every agent, then step on the wall clock every control
     /// period holding the newest u_i of each agent (for at most `max_u_age` ticks, then the
-    /// fail-safe wrench). When the world itself falls behind by more than a period it slips
-    /// the clock instead of stepping a burst of ticks with no new inputs.
+    /// fail-safe wrench). An agent without a new u for `tick_timeout` is lost (its body stays
+    /// on the fail-safe wrench) until a valid u comes again. When the world itself falls behind
+    /// by more than a period it slips the clock instead of stepping a burst of ticks with no
+    /// new inputs.
     fn realtime(
         &mut self,
         w: &mut World,
@@ -617,11 +814,11 @@ impl WorldNode {
         let deadline = Instant::now() + startup_timeout;
         loop {
             self.check_stop()?;
-            self.take_latest(&mut u, &mut last_new)?;
+            self.take_latest(w, &mut u, &mut last_new)?;
             if u.iter().all(Option::is_some) {
                 break;
             }
-            self.poll_agent_status()?;
+            self.poll_agent_status_or_abort()?;
             self.check_lost("before the first tick")?;
             if Instant::now() >= deadline {
                 let missing: Vec<String> = self
@@ -644,44 +841,52 @@ impl WorldNode {
         let mut last_progress = Instant::now();
         let mut slips = 0u64;
         let mut slipped = Duration::ZERO;
-        let mut fail_safe_ticks = vec![0u64; n];
+        let mut late_ticks = vec![0u64; n];
         let mut deadline = Instant::now() + period;
         while !w.done() {
             let k = w.tick();
+            let mut lap = Instant::now();
             loop {
                 self.check_stop()?;
-                self.take_latest(&mut u, &mut last_new)?;
+                self.take_latest(w, &mut u, &mut last_new)?;
                 if Instant::now() >= deadline {
                     break;
                 }
                 self.sh.wait_until(deadline)?;
             }
-            self.poll_agent_status()?;
-            self.check_lost(&format!("at tick {k}"))?;
-            for (i, t) in last_new.iter().enumerate() {
-                if t.elapsed() > tick_timeout {
-                    return Err(Abort::Failed(format!(
-                        "realtime tick {k}: no new u from /agent_{} for {:.1} s (process lost or stuck)",
-                        self.ids[i],
-                        t.elapsed().as_secs_f64()
-                    )));
+            self.phases.lap(1, &mut lap);
+            self.notice_lost_agents(w)?;
+            if k % 200 == 0 {
+                self.scan_for_duplicates(k);
+            }
+            for i in 0..n {
+                if self.roster.is_active(i) && last_new[i].elapsed() > tick_timeout {
+                    let why = format!(
+                        "no new u for {:.1} s (process lost or stuck)",
+                        last_new[i].elapsed().as_secs_f64()
+                    );
+                    self.lose(w, i, why)?;
                 }
             }
-            let uu: Vec<Vector6<f64>> = u
-                .iter()
-                .enumerate()
-                .map(|(i, x)| {
-                    let (tick, ui) = x.unwrap();
-                    if k.saturating_sub(tick) <= max_u_age {
+            let uu: Vec<Vector6<f64>> = (0..n)
+                .map(|i| match u[i] {
+                    Some((tick, ui))
+                        if self.roster.is_active(i) && k.saturating_sub(tick) <= max_u_age =>
+                    {
                         ui
-                    } else {
-                        fail_safe_ticks[i] += 1;
-                        control::fail_safe(&self.s, self.ids[i], &w.states()[i])
+                    }
+                    _ => {
+                        if self.roster.is_active(i) {
+                            late_ticks[i] += 1;
+                        }
+                        self.fail_safe(w, i)
                     }
                 })
                 .collect();
             w.step(&uu).map_err(|e| anyhow!("{e}"))?;
+            self.phases.lap(2, &mut lap);
             self.publish_tick(w)?;
+            self.phases.lap(0, &mut lap);
             deadline += period;
             let now = Instant::now();
             if now > deadline {
@@ -697,7 +902,7 @@ impl WorldNode {
             "/world: realtime: the world slipped {slips} times ({:.3} s in all) behind the wall clock",
             slipped.as_secs_f64()
         );
-        for (i, c) in fail_safe_ticks.iter().enumerate() {
+        for (i, c) in late_ticks.iter().enumerate() {
             if *c > 0 {
                 warn!(
                     "/world: realtime: /agent_{} was more than {max_u_age} ticks late on {c} ticks (fail-safe wrench applied)",
@@ -708,27 +913,38 @@ impl WorldNode {
         Ok(())
     }
 
-    /// Keeps the newest u of each agent (by tick).
+    /// Realtime: keeps the newest valid u of each agent (by tick, never ahead of the world);
+    /// a valid u from a lost agent brings it back.
     fn take_latest(
-        &self,
+        &mut self,
+        w: &World,
         u: &mut [Option<(u64, Vector6<f64>)>],
         last_new: &mut [Instant],
     ) -> Result<(), Abort> {
         if let Some(rec) = &self.rec {
             rec.drain_terms();
         }
-        for (i, sub) in self.wrench_subs.iter().enumerate() {
-            for m in sub.take_all()? {
-                if let Some(rec) = &self.rec {
-                    rec.wrench(i, &m);
-                }
-                let Some(tick) = self.clock.tick_of(m.header.stamp) else {
-                    continue;
-                };
-                if u[i].is_none_or(|(t, _)| tick >= t) {
-                    u[i] = Some((tick, nd::wrench_of(&m)));
-                    last_new[i] = Instant::now();
-                }
+        let k = w.tick();
+        let newest: Vec<u64> = u.iter().map(|x| x.map_or(0, |(t, _)| t)).collect();
+        let mut fresh = Vec::new();
+        let mut revived = Vec::new();
+        self.take_wrenches(w, |i| newest[i]..=k, |i, offer, tick| match offer {
+            Offer::Accept(x) | Offer::Adopt(x) => fresh.push((i, tick, x)),
+            Offer::Revive => revived.push(i),
+            _ => {}
+        })?;
+        for i in revived {
+            last_new[i] = Instant::now();
+            self.rejoin(w, i, "a process answers again (a late u)");
+        }
+        for (i, tick, x) in fresh {
+            if u[i].is_some_and(|(t, _)| t > tick) {
+                continue;
+            }
+            u[i] = Some((tick, x));
+            last_new[i] = Instant::now();
+            if !self.roster.is_active(i) {
+                self.rejoin(w, i, "a valid u arrived");
             }
         }
         Ok(())
@@ -745,9 +961,10 @@ impl WorldNode {
             let d = self.sh.discovery();
             // Done when every agent has said goodbye or has left the graph.
             let all_gone = self.ids.iter().enumerate().all(|(i, &id)| {
-                let ended = self.agent_status[i]
-                    .as_ref()
-                    .is_some_and(|s| s.state == NodeStatus::DONE || s.state == NodeStatus::FAILED);
+                let ended = !self.roster.is_active(i)
+                    || self.agent_status[i].as_ref().is_some_and(|s| {
+                        s.state == NodeStatus::DONE || s.state == NodeStatus::FAILED
+                    });
                 ended || d.writer_count(&self.sh.resolve(&agent_topic(id, names::STATUS))) == 0
             });
             if all_gone {

@@ -72,6 +72,16 @@ pub fn world_params(args: &Args, s: &Scenario, domain: u16, ros: &RosArgs) -> Re
         )
         .range(0.0, 3600.0),
     );
+    p.declare(
+        Param::startup(
+            "max_wrench",
+            Value::Double(crate::roster::DEFAULT_MAX_WRENCH),
+            "Actuator bound [N, N m]: a u_i with any force or torque component above it in \
+             magnitude (or NaN, or infinite) is rejected and counted, never integrated \
+             (docs/faults.md)",
+        )
+        .range(1e-9, 1e300),
+    );
     viz::declare_params(&mut p, 1.0 / s.control_period);
     nd::apply_overrides(&mut p, ros)?;
     Ok(p)

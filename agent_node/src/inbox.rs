@@ -1,0 +1,192 @@
+//! What an agent accepts from the wire, and the count of what it refused.
+//!
+//! States are accepted only from the world's process (the participant that wrote the first
+//! `/world/status` or, failing that, the first state), with the id of their topic. A state
+//! with a NaN or infinite number is kept but poisons its tick: the agent cannot evaluate its
+//! potential, so it sends the fail-safe wrench and no terms. Gradient terms are accepted only
+//! from the process the world names as the source agent's `controller` in that tick's state
+//! (any process while it names none), with the source id of their topic; terms with a
+//! non-finite number are refused, and count as that agent's (empty) answer for the tick.
+//! Everything refused is counted and reported at the end of the run (docs/faults.md).
+//!
+//! Pure bookkeeping: no I/O, unit-tested below.
+
+use formation_core::control::GradientTerm;
+use formation_core::AgentId;
+use formation_msgs::formation_msgs::{AgentState as StateMsg, GradientTerms};
+use ros_shell::GuidPrefix;
+use serde::Serialize;
+
+/// Messages refused or ticks degraded, by kind.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Counters {
+    /// State samples from a process other than the world's.
+    pub foreign_states: u64,
+    /// State samples with a NaN or infinite number (their tick ran on the fail-safe wrench).
+    pub non_finite_states: u64,
+    /// State or terms samples whose id does not match their topic.
+    pub unknown_id: u64,
+    /// Samples of a tick this agent has already finished.
+    pub stale: u64,
+    /// Gradient terms from a process other than the source agent's controller.
+    pub foreign_terms: u64,
+    /// Gradient terms with a NaN or infinite number.
+    pub non_finite_terms: u64,
+    /// Ticks answered without some active agent's terms (they did not come in time).
+    pub missing_terms: u64,
+    /// Ticks left unanswered because the world had already moved on.
+    pub abandoned_ticks: u64,
+}
+
+impl Counters {
+    /// Total of the refusals and degraded ticks.
+    pub fn total(&self) -> u64 {
+        self.foreign_states
+            + self.non_finite_states
+            + self.unknown_id
+            + self.stale
+            + self.foreign_terms
+            + self.non_finite_terms
+            + self.missing_terms
+            + self.abandoned_ticks
+    }
+}
+
+/// The agent's filter on incoming samples.
+#[derive(Debug, Default)]
+pub struct Inbox {
+    /// The world's process, once known.
+    pub world: Option<GuidPrefix>,
+    pub counters: Counters,
+}
+
+impl Inbox {
+    /// A `/world/status` sample: only the world's process speaks for the world.
+    pub fn world_status(&mut self, writer: GuidPrefix) -> bool {
+        *self.world.get_or_insert(writer) == writer
+    }
+
+    /// A sample of `/agent_<topic_id>/state`: from the world, with the right id.
+    pub fn state(&mut self, topic_id: AgentId, m: &StateMsg, writer: GuidPrefix) -> bool {
+        if *self.world.get_or_insert(writer) != writer {
+            self.counters.foreign_states += 1;
+            return false;
+        }
+        if m.id != topic_id {
+            self.counters.unknown_id += 1;
+            return false;
+        }
+        if !ros_shell::node::state_is_finite(m) {
+            self.counters.non_finite_states += 1;
+        }
+        true
+    }
+
+    /// A sample of `/agent_<topic_id>/gradient_terms`: with the right source id.
+    pub fn terms(&mut self, topic_id: AgentId, m: &GradientTerms) -> bool {
+        if m.source != topic_id {
+            self.counters.unknown_id += 1;
+            return false;
+        }
+        true
+    }
+
+    /// Whether a terms sample written by `writer` is the source agent's answer, given the
+    /// controller the world names for it (all zero: none named yet).
+    pub fn from_controller(&mut self, writer: &GuidPrefix, controller: &GuidPrefix) -> bool {
+        let ok = *controller == GuidPrefix::default() || writer == controller;
+        if !ok {
+            self.counters.foreign_terms += 1;
+        }
+        ok
+    }
+
+    /// The terms of a sample addressed to `me`; `None` (counted) when a number is not finite.
+    pub fn usable_terms(&mut self, m: &GradientTerms, me: AgentId) -> Option<Vec<GradientTerm>> {
+        if m.terms.iter().any(|t| t.grad.iter().any(|g| !g.is_finite())) {
+            self.counters.non_finite_terms += 1;
+            return None;
+        }
+        Some(ros_shell::node::terms_for(m, me).collect())
+    }
+}
+
+/// Whether every number of every state is finite.
+pub fn all_finite(states: &[StateMsg]) -> bool {
+    states.iter().all(ros_shell::node::state_is_finite)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_msgs::formation_msgs::GradientTerm as TermMsg;
+
+    const W: GuidPrefix = [9; 12];
+    const R: GuidPrefix = [6; 12];
+
+    fn state(id: AgentId, x0: f64) -> StateMsg {
+        StateMsg {
+            id,
+            x: [x0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn states_only_from_the_world_with_their_topic_id() {
+        let mut b = Inbox::default();
+        assert!(b.world_status(W));
+        assert!(!b.world_status(R));
+        assert!(b.state(1, &state(1, 0.0), W));
+        assert!(!b.state(1, &state(1, 0.0), R));
+        assert!(!b.state(2, &state(1, 0.0), W));
+        // kept, but counted: the tick runs on the fail-safe wrench
+        assert!(b.state(1, &state(1, f64::NAN), W));
+        assert!(!all_finite(&[state(1, 0.0), state(2, f64::INFINITY)]));
+        let c = &b.counters;
+        assert_eq!(
+            (c.foreign_states, c.unknown_id, c.non_finite_states),
+            (1, 1, 1)
+        );
+    }
+
+    #[test]
+    fn the_first_state_pins_the_world_when_no_status_came() {
+        let mut b = Inbox::default();
+        assert!(b.state(1, &state(1, 0.0), W));
+        assert!(!b.world_status(R));
+    }
+
+    #[test]
+    fn terms_checks() {
+        let mut b = Inbox::default();
+        let m = GradientTerms {
+            source: 3,
+            terms: vec![
+                TermMsg {
+                    target: 1,
+                    grad: [1.0; 6],
+                },
+                TermMsg {
+                    target: 2,
+                    grad: [2.0; 6],
+                },
+            ],
+            ..Default::default()
+        };
+        assert!(b.terms(3, &m));
+        assert!(!b.terms(4, &m));
+        assert!(b.from_controller(&R, &GuidPrefix::default()));
+        assert!(b.from_controller(&R, &R));
+        assert!(!b.from_controller(&R, &W));
+        let mine = b.usable_terms(&m, 2).unwrap();
+        assert_eq!(mine.len(), 1);
+        assert_eq!((mine[0].source, mine[0].target), (3, 2));
+        let mut bad = m.clone();
+        bad.terms[0].grad[4] = f64::NAN;
+        assert!(b.usable_terms(&bad, 2).is_none());
+        let c = &b.counters;
+        assert_eq!((c.unknown_id, c.foreign_terms, c.non_finite_terms), (1, 1, 1));
+        assert_eq!(c.total(), 3);
+    }
+}
