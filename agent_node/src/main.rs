@@ -691,6 +691,10 @@ impl AgentNode {
                             break;
                         };
                         k = kk;
+                        if !started {
+                            // The wait for the first states is start-up, not a tick's cost.
+                            lap = Instant::now();
+                        }
                         started = true;
                         states.retain(|&t, _| t >= k);
                         terms.retain(|&t, _| t >= k);

@@ -36,7 +36,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// Run a scenario as one world process and one process per agent over ROS 2 / DDS.
     Launch(launch::LaunchArgs),
-    /// Measure in-process ticks per second (paper scenario and random lattices of N agents).
+    /// Benchmark: in-process and distributed lockstep ticks per second, latency split, traffic,
+    /// CPU and memory per process, against a 3-hop DDS reference (docs/benchmarks.md).
     Bench(bench::BenchArgs),
     /// Draw the figures of a finished run (paper Fig. 2-6 and the spec margins) into DIR/figures/.
     Plot(plot::PlotArgs),

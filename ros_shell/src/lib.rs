@@ -39,6 +39,7 @@ pub use ros2_client;
 pub mod node;
 pub mod params;
 pub mod ros_args;
+pub mod security;
 pub mod stats;
 
 pub mod qos {
@@ -301,6 +302,32 @@ impl Discovery {
     }
 }
 
+/// Creates a DDS endpoint, retrying while RustDDS's event loop is too busy to take it:
+/// RustDDS 0.15 hands every new reader and writer to its event loop through a bounded channel
+/// (capacity 100, `try_send`), which overflows when a process creates a hundred endpoints while
+/// the discovery of 64 other participants floods the loop ("sending on a full channel").
+/// Up to ~5 s of back-off; any other error at once.
+fn retry_when_busy<T, E: std::fmt::Debug>(
+    mut create: impl FnMut() -> std::result::Result<T, E>,
+) -> std::result::Result<T, String> {
+    let mut delay = Duration::from_millis(2);
+    let mut waited = Duration::ZERO;
+    loop {
+        match create() {
+            Ok(x) => return Ok(x),
+            Err(e) => {
+                let text = format!("{e:?}");
+                if !text.contains("full channel") || waited > Duration::from_secs(5) {
+                    return Err(text);
+                }
+                std::thread::sleep(delay);
+                waited += delay;
+                delay = (delay * 2).min(Duration::from_millis(200));
+            }
+        }
+    }
+}
+
 /// A DDS participant (one process) by its GUID prefix.
 pub type GuidPrefix = [u8; 12];
 
@@ -443,11 +470,15 @@ impl Shell {
         ros: ros_args::RosArgs,
         params: Option<params::ParamStore>,
     ) -> Result<Shell> {
-        let context = Context::with_options(ContextOptions::new().domain_id(domain))
-            .map_err(|e| anyhow!("cannot create the DDS participant on domain {domain}: {e:?}"))?;
+        let fqn = ros.fully_qualified_name(default_name);
+        // DDS Security when ROS_SECURITY_ENABLE=true (docs/security.md); an error if it is
+        // asked for and cannot be had, never a silently insecure participant.
+        let (opts, sec) = security::context_options(ContextOptions::new().domain_id(domain), &fqn)?;
+        let context = Context::with_options(opts).map_err(|e| {
+            anyhow!("cannot create the DDS participant on domain {domain}{sec}: {e:?}")
+        })?;
         let base_name = ros.node_name(default_name);
         let ns = ros.namespace();
-        let fqn = ros.fully_qualified_name(default_name);
         let node_name =
             NodeName::new(&ns, &base_name).map_err(|e| anyhow!("bad node name {fqn:?}: {e:?}"))?;
         // ros2-client's parameter services need its Spinner (see the crate docs): ours are in
@@ -567,10 +598,8 @@ impl Shell {
     pub fn publisher<M: RosMessage>(&mut self, name: &str, qos: QosProfile) -> Result<Pub<M>> {
         let ros_topic = &self.resolve(name);
         let topic = self.topic::<M>(ros_topic, &qos)?;
-        let inner = self
-            .node
-            .create_publisher::<M>(&topic, Some(qos))
-            .map_err(|e| anyhow!("cannot create publisher on {ros_topic}: {e:?}"))?;
+        let inner = retry_when_busy(|| self.node.create_publisher::<M>(&topic, Some(qos.clone())))
+            .map_err(|e| anyhow!("cannot create publisher on {ros_topic}: {e}"))?;
         Ok(Pub {
             inner,
             topic: ros_topic.to_string(),
@@ -582,10 +611,9 @@ impl Shell {
     pub fn subscription<M: RosMessage>(&mut self, name: &str, qos: QosProfile) -> Result<Sub<M>> {
         let ros_topic = &self.resolve(name);
         let topic = self.topic::<M>(ros_topic, &qos)?;
-        let mut inner = self
-            .node
-            .create_subscription::<M>(&topic, Some(qos))
-            .map_err(|e| anyhow!("cannot create subscription on {ros_topic}: {e:?}"))?;
+        let mut inner =
+            retry_when_busy(|| self.node.create_subscription::<M>(&topic, Some(qos.clone())))
+                .map_err(|e| anyhow!("cannot create subscription on {ros_topic}: {e}"))?;
         let token = mio1::Token(self.next_token);
         self.next_token += 1;
         self.poll
@@ -847,7 +875,20 @@ mod env_logger_lite {
         start: Instant,
         rules: Vec<(String, LevelFilter)>,
         default: LevelFilter,
+        /// Records dropped by (target prefix, message substring): the harmless errors RustDDS
+        /// logs in every DDS Security run while the keys are exchanged (thousands of them when
+        /// many participants start). Only with the default filter: `RUST_LOG` shows them all.
+        noise: &'static [(&'static str, &'static str)],
     }
+
+    /// See [`Logger::noise`] (docs/security.md, "Logs").
+    const SECURITY_NOISE: &[(&str, &str)] = &[
+        (
+            "rustdds::rtps::message_receiver",
+            "Submessage decoding failed: SecurityError",
+        ),
+        ("rustdds", "Could not find a remote EndpointCryptoHandle"),
+    ];
 
     impl Logger {
         fn level_for(&self, target: &str) -> LevelFilter {
@@ -867,6 +908,16 @@ mod env_logger_lite {
         fn log(&self, r: &Record) {
             if !self.enabled(r.metadata()) {
                 return;
+            }
+            if self.noise.iter().any(|(t, _)| r.target().starts_with(t)) {
+                let msg = r.args().to_string();
+                if self
+                    .noise
+                    .iter()
+                    .any(|(t, m)| r.target().starts_with(t) && msg.contains(m))
+                {
+                    return;
+                }
             }
             let t = self.start.elapsed().as_secs_f64();
             let lvl = match r.level() {
@@ -889,8 +940,13 @@ mod env_logger_lite {
     static LOGGER: OnceLock<Logger> = OnceLock::new();
 
     pub fn init() -> Result<(), log::SetLoggerError> {
-        let spec = std::env::var("RUST_LOG")
-            .unwrap_or_else(|_| "info,rustdds=error,ros2_client=error".to_string());
+        let user_spec = std::env::var("RUST_LOG").ok();
+        let noise = if user_spec.is_some() {
+            &[][..]
+        } else {
+            SECURITY_NOISE
+        };
+        let spec = user_spec.unwrap_or_else(|| "info,rustdds=error,ros2_client=error".to_string());
         let mut default = LevelFilter::Info;
         let mut rules = Vec::new();
         for part in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -909,6 +965,7 @@ mod env_logger_lite {
             start: Instant::now(),
             rules,
             default,
+            noise,
         });
         log::set_logger(logger)?;
         log::set_max_level(max);

@@ -580,6 +580,8 @@ impl WorldNode {
         if let Some(rec) = rec {
             rec.advance(stamp);
         }
+        // Every state first: the agents wait for the full set before they compute anything;
+        // the tool topics follow.
         for (i, &id) in self.ids.iter().enumerate() {
             let st = &w.states()[i];
             let m = nd::state_msg(
@@ -594,6 +596,9 @@ impl WorldNode {
                 rec.put(&self.state_pubs[i].topic, &m, stamp);
             }
             self.state_pubs[i].publish(m)?;
+        }
+        for (i, &id) in self.ids.iter().enumerate() {
+            let st = &w.states()[i];
             let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
             let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
             let m = ros_shell::odometry(stamp, &format!("agent_{id}"), &x, &v);
