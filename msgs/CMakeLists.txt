@@ -7,6 +7,7 @@ find_package(std_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AgentState.msg"
+  "msg/AgentStates.msg"
   "msg/GradientTerm.msg"
   "msg/GradientTerms.msg"
   "msg/NodeStatus.msg"

@@ -1,7 +1,8 @@
 //! What an agent accepts from the wire, and the count of what it refused.
 //!
 //! States are accepted only from the world's process (the participant that wrote the first
-//! `/world/status` or, failing that, the first state), with the id of their topic. A state
+//! `/world/status` or, failing that, the first `/world/states`), one per agent in the
+//! scenario's order. A state
 //! with a NaN or infinite number is kept but poisons its tick: the agent cannot evaluate its
 //! potential, so it sends the fail-safe wrench and no terms. Gradient terms are accepted only
 //! from the process the world names as the source agent's `controller` in that tick's state
@@ -13,7 +14,7 @@
 
 use formation_core::control::GradientTerm;
 use formation_core::AgentId;
-use formation_msgs::formation_msgs::{AgentState as StateMsg, GradientTerms};
+use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, GradientTerms};
 use ros_shell::GuidPrefix;
 use serde::Serialize;
 
@@ -66,17 +67,20 @@ impl Inbox {
         *self.world.get_or_insert(writer) == writer
     }
 
-    /// A sample of `/agent_<topic_id>/state`: from the world, with the right id.
-    pub fn state(&mut self, topic_id: AgentId, m: &StateMsg, writer: GuidPrefix) -> bool {
+    /// A sample of `/world/states`: from the world, one state per agent of the scenario in its
+    /// order (`ids`), every state of the sample's tick.
+    pub fn states(&mut self, ids: &[AgentId], m: &AgentStates, writer: GuidPrefix) -> bool {
         if *self.world.get_or_insert(writer) != writer {
             self.counters.foreign_states += 1;
             return false;
         }
-        if m.id != topic_id {
+        let fits = m.states.len() == ids.len()
+            && m.states.iter().zip(ids).all(|(s, id)| s.id == *id && s.tick == m.tick);
+        if !fits {
             self.counters.unknown_id += 1;
             return false;
         }
-        if !ros_shell::node::state_is_finite(m) {
+        if !all_finite(&m.states) {
             self.counters.non_finite_states += 1;
         }
         true
@@ -132,28 +136,40 @@ mod tests {
         }
     }
 
+    fn states(list: &[(AgentId, f64)]) -> AgentStates {
+        AgentStates {
+            states: list.iter().map(|&(id, x0)| state(id, x0)).collect(),
+            ..Default::default()
+        }
+    }
+
     #[test]
-    fn states_only_from_the_world_with_their_topic_id() {
+    fn states_only_from_the_world_one_per_agent_in_order() {
         let mut b = Inbox::default();
+        let ids = [1, 2];
         assert!(b.world_status(W));
         assert!(!b.world_status(R));
-        assert!(b.state(1, &state(1, 0.0), W));
-        assert!(!b.state(1, &state(1, 0.0), R));
-        assert!(!b.state(2, &state(1, 0.0), W));
+        assert!(b.states(&ids, &states(&[(1, 0.0), (2, 0.0)]), W));
+        assert!(!b.states(&ids, &states(&[(1, 0.0), (2, 0.0)]), R));
+        assert!(!b.states(&ids, &states(&[(2, 0.0), (1, 0.0)]), W));
+        assert!(!b.states(&ids, &states(&[(1, 0.0)]), W));
+        let mut mixed = states(&[(1, 0.0), (2, 0.0)]);
+        mixed.states[1].tick = 5;
+        assert!(!b.states(&ids, &mixed, W));
         // kept, but counted: the tick runs on the fail-safe wrench
-        assert!(b.state(1, &state(1, f64::NAN), W));
+        assert!(b.states(&ids, &states(&[(1, f64::NAN), (2, 0.0)]), W));
         assert!(!all_finite(&[state(1, 0.0), state(2, f64::INFINITY)]));
         let c = &b.counters;
         assert_eq!(
             (c.foreign_states, c.unknown_id, c.non_finite_states),
-            (1, 1, 1)
+            (1, 3, 1)
         );
     }
 
     #[test]
-    fn the_first_state_pins_the_world_when_no_status_came() {
+    fn the_first_states_pin_the_world_when_no_status_came() {
         let mut b = Inbox::default();
-        assert!(b.state(1, &state(1, 0.0), W));
+        assert!(b.states(&[1], &states(&[(1, 0.0)]), W));
         assert!(!b.world_status(R));
     }
 

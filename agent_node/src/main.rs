@@ -15,7 +15,9 @@ use anyhow::Result;
 use clap::Parser;
 use formation_core::control::{self, GradientTerm};
 use formation_core::{AgentId, Scenario};
-use formation_msgs::formation_msgs::{AgentState as StateMsg, GradientTerms, NodeStatus};
+use formation_msgs::formation_msgs::{
+    AgentState as StateMsg, AgentStates, GradientTerms, NodeStatus,
+};
 use formation_msgs::geometry_msgs::WrenchStamped;
 use log::{error, info, warn};
 use ros_shell::names::{self, agent_topic};
@@ -160,8 +162,8 @@ struct AgentNode {
     terms_pub: Pub<GradientTerms>,
     wrench_pub: Pub<WrenchStamped>,
     status_pub: Pub<NodeStatus>,
-    /// Every agent's state topic, in `s.agents` order.
-    state_subs: Vec<Sub<StateMsg>>,
+    /// `/world/states`: every agent's state of a tick, in `s.agents` order.
+    states_sub: Sub<AgentStates>,
     /// Every other agent's gradient terms.
     terms_subs: Vec<(AgentId, Sub<GradientTerms>)>,
     world_status: Sub<NodeStatus>,
@@ -288,10 +290,9 @@ impl AgentNode {
         let terms_pub = sh.publisher(&agent_topic(me, names::GRADIENT_TERMS), qos::control())?;
         let wrench_pub = sh.publisher(&agent_topic(me, names::WRENCH), qos::control())?;
         let status_pub = sh.publisher(&agent_topic(me, names::STATUS), qos::control())?;
-        let mut state_subs = Vec::new();
+        let states_sub = sh.subscription(names::WORLD_STATES, qos::control())?;
         let mut terms_subs = Vec::new();
         for &id in &ids {
-            state_subs.push(sh.subscription(&agent_topic(id, names::STATE), qos::control())?);
             if id != me {
                 terms_subs.push((
                     id,
@@ -312,7 +313,7 @@ impl AgentNode {
             terms_pub,
             wrench_pub,
             status_pub,
-            state_subs,
+            states_sub,
             terms_subs,
             world_status,
             fail_safe_ticks: 0,
@@ -436,11 +437,11 @@ impl AgentNode {
         let n = self.ids.len();
         let mut missing = Vec::new();
         let r = |t: String| self.sh.resolve(&t);
+        let t = r(names::WORLD_STATES.to_string());
+        if d.writer_count(&t) < 1 {
+            missing.push(format!("writer of {t}"));
+        }
         for &id in &self.ids {
-            let t = r(agent_topic(id, names::STATE));
-            if d.writer_count(&t) < 1 {
-                missing.push(format!("writer of {t}"));
-            }
             if id != self.me {
                 let t = r(agent_topic(id, names::GRADIENT_TERMS));
                 if d.writer_count(&t) < 1 {
@@ -577,12 +578,13 @@ impl AgentNode {
         Ok(false)
     }
 
-    /// Reads every state topic through the inbox.
+    /// Reads `/world/states` through the inbox; `put(i, state)` for each agent of each
+    /// accepted sample.
     fn read_states(&mut self, mut put: impl FnMut(usize, StateMsg)) -> Result<(), Abort> {
-        for i in 0..self.state_subs.len() {
-            for (m, writer) in self.state_subs[i].take_all_from()? {
-                if self.inbox.state(self.ids[i], &m, writer) {
-                    put(i, m);
+        for (m, writer) in self.states_sub.take_all_from()? {
+            if self.inbox.states(&self.ids, &m, writer) {
+                for (i, st) in m.states.into_iter().enumerate() {
+                    put(i, st);
                 }
             }
         }

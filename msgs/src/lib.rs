@@ -717,6 +717,16 @@ pub mod formation_msgs {
     }
     ros_message!(AgentState, "formation_msgs", "AgentState");
 
+    /// `formation_msgs/AgentStates`: every agent's state at a tick, in scenario order (see
+    /// `msg/AgentStates.msg`).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct AgentStates {
+        pub header: Header,
+        pub tick: u64,
+        pub states: Vec<AgentState>,
+    }
+    ros_message!(AgentStates, "formation_msgs", "AgentStates");
+
     /// `formation_msgs/GradientTerm`: `grad_{x_target} phi_source`.
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct GradientTerm {

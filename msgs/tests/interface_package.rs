@@ -1,7 +1,9 @@
 //! The ROS 2 interface package in `msgs/` (`msg/*.msg`) and the Rust types agree field by field,
 //! and the standard types match their ROS 2 Jazzy definitions.
 
-use formation_msgs::formation_msgs::{AgentState, GradientTerm, GradientTerms, NodeStatus};
+use formation_msgs::formation_msgs::{
+    AgentState, AgentStates, GradientTerm, GradientTerms, NodeStatus,
+};
 use formation_msgs::schema::fields;
 use formation_msgs::{
     builtin_interfaces, diagnostic_msgs as dm, geometry_msgs as gm, nav_msgs,
@@ -87,6 +89,17 @@ fn custom_messages_match_their_msg_files() {
         },
         &pkg_file("msg/AgentState.msg"),
     );
+    check(
+        &AgentStates {
+            header: header(),
+            states: vec![AgentState {
+                header: header(),
+                ..Default::default()
+            }],
+            ..Default::default()
+        },
+        &pkg_file("msg/AgentStates.msg"),
+    );
     check(&GradientTerm::default(), &pkg_file("msg/GradientTerm.msg"));
     check(
         &GradientTerms {
@@ -136,6 +149,7 @@ fn every_msg_file_is_built_and_has_a_rust_type() {
         files,
         [
             "AgentState.msg",
+            "AgentStates.msg",
             "GradientTerm.msg",
             "GradientTerms.msg",
             "NodeStatus.msg"

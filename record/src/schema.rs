@@ -58,6 +58,10 @@ pub const DEFINITIONS: &[(&str, &str)] = &[
         include_str!("../../msgs/msg/AgentState.msg"),
     ),
     (
+        "formation_msgs/AgentStates",
+        include_str!("../../msgs/msg/AgentStates.msg"),
+    ),
+    (
         "formation_msgs/GradientTerm",
         include_str!("../../msgs/msg/GradientTerm.msg"),
     ),

@@ -126,6 +126,8 @@ pub mod names {
     }
     pub const WORLD_NODE: &str = "world";
     pub const WORLD_STATUS: &str = "/world/status";
+    /// Every agent's state of a tick in one message: what the agents' controllers read.
+    pub const WORLD_STATES: &str = "/world/states";
     /// `visualization_msgs/MarkerArray` of the world (workspace, obstacles, bodies, edges).
     pub const MARKERS: &str = "/world/markers";
     pub const CLOCK: &str = "/clock";

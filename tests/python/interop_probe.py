@@ -234,11 +234,12 @@ def by_node_complete(n, info):
         return False
     if n == "/world":
         return ({f"/agent_{i}/{x}" for i in AGENTS for x in ("state", "odom")}
-                | {"/clock", "/tf", "/world/markers", "/diagnostics", "/world/status"}) <= pubs \
+                | {"/clock", "/tf", "/world/markers", "/diagnostics", "/world/status",
+                   "/world/states"}) <= pubs \
             and {f"/agent_{i}/{x}" for i in AGENTS for x in ("wrench", "status")} <= subs
     i = n.rsplit("_", 1)[1]
     return {f"/agent_{i}/{x}" for x in ("wrench", "gradient_terms", "status")} <= pubs \
-        and {f"/agent_{j}/state" for j in AGENTS} <= subs
+        and "/world/states" in subs
 
 
 def wait(node, fut, timeout=10.0):
@@ -382,7 +383,8 @@ def main():
     last_graph = 0.0
     expected_topics = {f"/agent_{i}/{leaf}" for i in AGENTS
                        for leaf in ("state", "gradient_terms", "wrench", "status", "odom")}
-    expected_topics |= {"/world/status", "/clock", "/tf", "/world/markers", "/diagnostics"}
+    expected_topics |= {"/world/status", "/world/states", "/clock", "/tf", "/world/markers",
+                        "/diagnostics"}
     while launcher.poll() is None:
         if time.monotonic() - t_start > a.timeout:
             launcher.kill()

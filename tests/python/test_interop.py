@@ -73,6 +73,7 @@ EXPECTED_TYPES = {
     **{f"/agent_{i}/status": "formation_msgs/msg/NodeStatus" for i in AGENTS},
     **{f"/agent_{i}/odom": "nav_msgs/msg/Odometry" for i in AGENTS},
     "/world/status": "formation_msgs/msg/NodeStatus",
+    "/world/states": "formation_msgs/msg/AgentStates",
     "/clock": "rosgraph_msgs/msg/Clock",
     "/tf": "tf2_msgs/msg/TFMessage",
     "/world/markers": "visualization_msgs/msg/MarkerArray",
@@ -253,14 +254,15 @@ def test_every_node_offers_the_six_parameter_services(rt):
 def test_publishers_and_subscribers_by_node(rt):
     by = rt.p["graph"]["by_node"]
     wp = {t for t, _ in by["/world"]["publishers"]}
-    assert {"/clock", "/tf", "/world/markers", "/diagnostics", "/world/status"} <= wp, wp
+    assert {"/clock", "/tf", "/world/markers", "/diagnostics", "/world/status",
+            "/world/states"} <= wp, wp
     assert {f"/agent_{i}/{x}" for i in AGENTS for x in ("state", "odom")} <= wp, wp
     ws = {t for t, _ in by["/world"]["subscribers"]}
     assert {f"/agent_{i}/{x}" for i in AGENTS for x in ("wrench", "status")} <= ws, ws
     ap = {t for t, _ in by["/agent_2"]["publishers"]}
     assert {"/agent_2/wrench", "/agent_2/gradient_terms", "/agent_2/status"} <= ap, ap
     sub = {t for t, _ in by["/agent_2"]["subscribers"]}
-    assert {f"/agent_{i}/state" for i in AGENTS} <= sub, sub
+    assert "/world/states" in sub, sub
     # No node of the run subscribes /clock (ros2-client's Spinner would, as a second type).
     for n in NODES:
         assert "/clock" not in {t for t, _ in by[n]["subscribers"]}, n

@@ -3,7 +3,7 @@
 //!
 //! * a rogue process (`rogue`, ros_shell/src/bin/rogue.rs) publishing, every tick, NaN wrenches
 //!   for agent 2, stale wrenches for agent 3, NaN gradient terms as agent 4, terms with a
-//!   wrong source id on agent 1's topic, NaN states of agent 1 (a second world) and a fake
+//!   wrong source id on agent 1's topic, forged `/world/states` (a second world) and a fake
 //!   DONE on /world/status: nothing of it is used (the run is byte-identical to
 //!   `formation simulate`), and every kind is counted where it was refused;
 //! * a real agent sending NaN, infinite and over-bound wrenches and NaN terms
@@ -97,7 +97,7 @@ kill $R; wait
     assert!(world.contains("two processes claim /agent_2"), "{world}");
     for id in 1..=4 {
         let c = inbox(&dir, id);
-        // The forged states of agent 1 (a second "world").
+        // The forged /world/states (a second "world").
         assert!(c["foreign_states"].as_u64().unwrap() >= attacked / 2, "agent {id}: {c}");
     }
     for id in [1, 2, 3] {

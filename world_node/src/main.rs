@@ -18,7 +18,7 @@ use clap::Parser;
 use formation_core::control;
 use formation_core::summary::RunMeta;
 use formation_core::{AgentId, Scenario, World};
-use formation_msgs::formation_msgs::{AgentState as StateMsg, NodeStatus};
+use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, NodeStatus};
 use formation_msgs::geometry_msgs::WrenchStamped;
 use formation_msgs::nav_msgs::Odometry;
 use formation_msgs::rosgraph_msgs::Clock;
@@ -121,6 +121,9 @@ struct WorldNode {
     clock: TickClock,
     mode: ClockMode,
     ids: Vec<AgentId>,
+    /// `/world/states`: every state of a tick in one message, for the agents.
+    states_pub: Pub<AgentStates>,
+    /// `/agent_<i>/state`: the same, one per agent, for tools.
     state_pubs: Vec<Pub<StateMsg>>,
     odom_pubs: Vec<Pub<Odometry>>,
     clock_pub: Pub<Clock>,
@@ -293,6 +296,7 @@ impl WorldNode {
             wrench_subs.push(sh.subscription(&agent_topic(id, names::WRENCH), qos::control())?);
             status_subs.push(sh.subscription(&agent_topic(id, names::STATUS), qos::control())?);
         }
+        let states_pub = sh.publisher(names::WORLD_STATES, qos::control())?;
         let clock_pub = sh.publisher(names::CLOCK, qos::tools())?;
         let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
@@ -304,6 +308,7 @@ impl WorldNode {
             mode,
             ids,
             sh,
+            states_pub,
             state_pubs,
             odom_pubs,
             clock_pub,
@@ -555,17 +560,17 @@ impl WorldNode {
                 }
                 _ => {}
             }
-            let st = self.sh.resolve(&agent_topic(id, names::STATE));
-            let c = d.reader_count(&st);
-            if c < n {
-                missing.push(format!("readers of {st}: {c} of {n}"));
-            }
             for leaf in [names::WRENCH, names::STATUS] {
                 let t = self.sh.resolve(&agent_topic(id, leaf));
                 if d.writer_count(&t) < 1 {
                     missing.push(format!("writer of {t}"));
                 }
             }
+        }
+        let st = self.sh.resolve(names::WORLD_STATES);
+        let c = d.reader_count(&st);
+        if c < n {
+            missing.push(format!("readers of {st}: {c} of {n}"));
         }
         if let Some(rec) = &self.rec {
             missing.extend(rec.missing(&d));
@@ -580,18 +585,29 @@ impl WorldNode {
         if let Some(rec) = rec {
             rec.advance(stamp);
         }
-        // Every state first: the agents wait for the full set before they compute anything;
-        // the tool topics follow.
-        for (i, &id) in self.ids.iter().enumerate() {
-            let st = &w.states()[i];
-            let m = nd::state_msg(
-                &self.clock,
-                k,
-                id,
-                st,
-                self.roster.is_active(i),
-                self.roster.controller(i),
-            );
+        // The agents' input first, in one message; then the same states one per agent for
+        // tools and the tool topics.
+        let states: Vec<StateMsg> = self
+            .ids
+            .iter()
+            .enumerate()
+            .map(|(i, &id)| {
+                nd::state_msg(
+                    &self.clock,
+                    k,
+                    id,
+                    &w.states()[i],
+                    self.roster.is_active(i),
+                    self.roster.controller(i),
+                )
+            })
+            .collect();
+        self.states_pub.publish(AgentStates {
+            header: ros_shell::header(stamp, "world"),
+            tick: k,
+            states: states.clone(),
+        })?;
+        for (i, m) in states.into_iter().enumerate() {
             if let Some(rec) = rec {
                 rec.put(&self.state_pubs[i].topic, &m, stamp);
             }

@@ -8,11 +8,14 @@
 //! * `stale-wrench:ID` on `/agent_ID/wrench`, stamped with the previous tick;
 //! * `terms:ID:nan|huge` on `/agent_ID/gradient_terms`, aimed at every agent in `--ids`;
 //! * `wrong-source:ID` on `/agent_ID/gradient_terms`, claiming source ID + 1000;
-//! * `state:ID:nan|far` on `/agent_ID/state` (a second world);
+//! * `state:ID:nan|far` on `/world/states`: every agent of `--ids`, agent ID's numbers forged
+//!   (a second world);
 //! * `status:done` on `/world/status` (a fake end of the run).
 
 use anyhow::{anyhow, bail, Result};
-use formation_msgs::formation_msgs::{AgentState, GradientTerm, GradientTerms, NodeStatus};
+use formation_msgs::formation_msgs::{
+    AgentState, AgentStates, GradientTerm, GradientTerms, NodeStatus,
+};
 use formation_msgs::geometry_msgs::WrenchStamped;
 use nalgebra::Vector6;
 use ros_shell::names::{self, agent_topic};
@@ -25,7 +28,7 @@ enum Attack {
     StaleWrench(Pub<WrenchStamped>),
     Terms(Pub<GradientTerms>, u32, f64),
     WrongSource(Pub<GradientTerms>, u32),
-    State(Pub<AgentState>, u32, f64),
+    State(Pub<AgentStates>, u32, f64),
     Status(Pub<NodeStatus>),
 }
 
@@ -95,7 +98,7 @@ fn main() -> Result<()> {
                 sh.publisher(&agent_topic(id, names::GRADIENT_TERMS), c)?,
                 id,
             ),
-            "state" => Attack::State(sh.publisher(&agent_topic(id, names::STATE), c)?, id, v?),
+            "state" => Attack::State(sh.publisher(names::WORLD_STATES, c)?, id, v?),
             "status" => Attack::Status(sh.publisher(names::WORLD_STATUS, c)?),
             k => bail!("unknown attack {k:?} in {spec:?}"),
         });
@@ -156,14 +159,24 @@ fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
                 grad: [1e6; 6],
             }],
         }),
-        Attack::State(p, id, v) => p.publish(AgentState {
+        Attack::State(p, id, v) => p.publish(AgentStates {
             header: ros_shell::header(clock.stamp(k), "world"),
             tick: k,
-            id: *id,
-            x: [*v; 6],
-            v: [*v; 6],
-            active: true,
-            controller: [0; 12],
+            states: ids
+                .iter()
+                .map(|&i| {
+                    let x = if i == *id { *v } else { 0.0 };
+                    AgentState {
+                        header: ros_shell::header(clock.stamp(k), "world"),
+                        tick: k,
+                        id: i,
+                        x: [x; 6],
+                        v: [x; 6],
+                        active: true,
+                        controller: [0; 12],
+                    }
+                })
+                .collect(),
         }),
         Attack::Status(p) => p.publish(nd::status_msg(
             clock,
