@@ -2,7 +2,8 @@
 //!
 //! States are accepted only from the world's process (the participant that wrote the first
 //! `/world/status` or, failing that, the first `/world/states`), one per agent in the
-//! scenario's order. A state
+//! scenario's order. Gradient terms come on the agent's own `/agent_<me>/incoming_terms`, from
+//! another agent of the scenario, every term addressed to it. A state
 //! with a NaN or infinite number is kept but poisons its tick: the agent cannot evaluate its
 //! potential, so it sends the fail-safe wrench and no terms. Gradient terms are accepted only
 //! from the process the world names as the source agent's `controller` in that tick's state
@@ -25,7 +26,7 @@ pub struct Counters {
     pub foreign_states: u64,
     /// State samples with a NaN or infinite number (their tick ran on the fail-safe wrench).
     pub non_finite_states: u64,
-    /// State or terms samples whose id does not match their topic.
+    /// States not one per agent in order; terms from an unknown source or not addressed to me.
     pub unknown_id: u64,
     /// Samples of a tick this agent has already finished.
     pub stale: u64,
@@ -75,7 +76,10 @@ impl Inbox {
             return false;
         }
         let fits = m.states.len() == ids.len()
-            && m.states.iter().zip(ids).all(|(s, id)| s.id == *id && s.tick == m.tick);
+            && m.states
+                .iter()
+                .zip(ids)
+                .all(|(s, id)| s.id == *id && s.tick == m.tick);
         if !fits {
             self.counters.unknown_id += 1;
             return false;
@@ -86,9 +90,10 @@ impl Inbox {
         true
     }
 
-    /// A sample of `/agent_<topic_id>/gradient_terms`: with the right source id.
-    pub fn terms(&mut self, topic_id: AgentId, m: &GradientTerms) -> bool {
-        if m.source != topic_id {
+    /// A sample of my `/agent_<me>/incoming_terms`: from another agent of the scenario
+    /// (`others`), every term addressed to me.
+    pub fn incoming(&mut self, me: AgentId, others: &[AgentId], m: &GradientTerms) -> bool {
+        if !others.contains(&m.source) || m.terms.iter().any(|t| t.target != me) {
             self.counters.unknown_id += 1;
             return false;
         }
@@ -97,7 +102,7 @@ impl Inbox {
 
     /// Whether a terms sample written by `writer` is the source agent's answer, given the
     /// controller the world names for it (all zero: none named yet).
-    pub fn from_controller(&mut self, writer: &GuidPrefix, controller: &GuidPrefix) -> bool {
+    pub fn is_from_controller(&mut self, writer: &GuidPrefix, controller: &GuidPrefix) -> bool {
         let ok = *controller == GuidPrefix::default() || writer == controller;
         if !ok {
             self.counters.foreign_terms += 1;
@@ -107,7 +112,10 @@ impl Inbox {
 
     /// The terms of a sample addressed to `me`; `None` (counted) when a number is not finite.
     pub fn usable_terms(&mut self, m: &GradientTerms, me: AgentId) -> Option<Vec<GradientTerm>> {
-        if m.terms.iter().any(|t| t.grad.iter().any(|g| !g.is_finite())) {
+        if m.terms
+            .iter()
+            .any(|t| t.grad.iter().any(|g| !g.is_finite()))
+        {
             self.counters.non_finite_terms += 1;
             return None;
         }
@@ -190,11 +198,16 @@ mod tests {
             ],
             ..Default::default()
         };
-        assert!(b.terms(3, &m));
-        assert!(!b.terms(4, &m));
-        assert!(b.from_controller(&R, &GuidPrefix::default()));
-        assert!(b.from_controller(&R, &R));
-        assert!(!b.from_controller(&R, &W));
+        // on agent 2's incoming_terms: a term for agent 1 does not belong there
+        assert!(!b.incoming(2, &[1, 3], &m));
+        let mut to2 = m.clone();
+        to2.terms.remove(0);
+        assert!(b.incoming(2, &[1, 3], &to2));
+        // a source that is not another agent of the scenario
+        assert!(!b.incoming(2, &[1, 4], &to2));
+        assert!(b.is_from_controller(&R, &GuidPrefix::default()));
+        assert!(b.is_from_controller(&R, &R));
+        assert!(!b.is_from_controller(&R, &W));
         let mine = b.usable_terms(&m, 2).unwrap();
         assert_eq!(mine.len(), 1);
         assert_eq!((mine[0].source, mine[0].target), (3, 2));
@@ -202,7 +215,10 @@ mod tests {
         bad.terms[0].grad[4] = f64::NAN;
         assert!(b.usable_terms(&bad, 2).is_none());
         let c = &b.counters;
-        assert_eq!((c.unknown_id, c.foreign_terms, c.non_finite_terms), (1, 1, 1));
-        assert_eq!(c.total(), 3);
+        assert_eq!(
+            (c.unknown_id, c.foreign_terms, c.non_finite_terms),
+            (2, 1, 1)
+        );
+        assert_eq!(c.total(), 4);
     }
 }

@@ -1,11 +1,12 @@
 //! `agent_node --scenario FILE --id ID` (ROS 2 node `/agent_<id>`): one agent of the formation.
 //!
 //! It knows only the scenario (its own parameters, its edges, the static map) and what it
-//! receives. Per control tick k it reads the states the world publishes (`/agent_<j>/state`),
-//! applies its sensing model (inside `formation_core::control`), computes its gradient terms
-//! `grad_{x_t} phi_me` and publishes them on `/agent_<id>/gradient_terms` (every tick, even
-//! when it has only its own term), sums every term addressed to it (its own and those of
-//! every other agent, from their `/agent_<j>/gradient_terms`) and publishes u_i on
+//! receives. Per control tick k it reads every agent's state from `/world/states`, applies its
+//! sensing model (inside `formation_core::control`), computes its gradient terms
+//! `grad_{x_t} phi_me`, sends each agent t it senses its term on `/agent_<t>/incoming_terms`
+//! (even an empty one, so t knows it has this agent's answer) and all of them on
+//! `/agent_<id>/gradient_terms` (for tools and the recorder), sums its own term and those on its
+//! own `incoming_terms` from every active agent that senses it, and publishes u_i on
 //! `/agent_<id>/wrench` (`geometry_msgs/WrenchStamped`, stamped with the tick's time).
 //!
 //! `lockstep`: one tick at a time, each input of exactly tick k. `realtime`: on its own timer
@@ -19,12 +20,12 @@ use formation_msgs::formation_msgs::{
     AgentState as StateMsg, AgentStates, GradientTerms, NodeStatus,
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
+use inbox::Inbox;
 use log::{error, info, warn};
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
-use inbox::Inbox;
 use ros_shell::stats::Phases;
 use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use std::collections::{BTreeMap, HashMap};
@@ -159,13 +160,20 @@ struct AgentNode {
     /// My index in `s.agents`.
     idx: usize,
     ids: Vec<AgentId>,
+    /// `/agent_<me>/gradient_terms`: every term of a tick in one message, for tools and the
+    /// recorder (no agent reads it).
     terms_pub: Pub<GradientTerms>,
+    /// Per agent (in `s.agents` order; None for me): `/agent_<t>/incoming_terms`, where the
+    /// terms addressed to t go, if t is in my audience at that tick.
+    to_pubs: Vec<Option<Pub<GradientTerms>>>,
     wrench_pub: Pub<WrenchStamped>,
     status_pub: Pub<NodeStatus>,
     /// `/world/states`: every agent's state of a tick, in `s.agents` order.
     states_sub: Sub<AgentStates>,
-    /// Every other agent's gradient terms.
-    terms_subs: Vec<(AgentId, Sub<GradientTerms>)>,
+    /// `/agent_<me>/incoming_terms`: the terms addressed to me, one message per sender.
+    incoming: Sub<GradientTerms>,
+    /// Every other agent's id.
+    others: Vec<AgentId>,
     world_status: Sub<NodeStatus>,
     /// Ticks at which the potential was undefined (fail-safe wrench).
     fail_safe_ticks: u64,
@@ -270,6 +278,8 @@ enum Phase {
     Terms {
         own: Vec<GradientTerm>,
         failed: bool,
+        /// Whose terms belong to this tick's sum (they sense me, and are active).
+        senders: Vec<AgentId>,
     },
 }
 
@@ -291,15 +301,16 @@ impl AgentNode {
         let wrench_pub = sh.publisher(&agent_topic(me, names::WRENCH), qos::control())?;
         let status_pub = sh.publisher(&agent_topic(me, names::STATUS), qos::control())?;
         let states_sub = sh.subscription(names::WORLD_STATES, qos::control())?;
-        let mut terms_subs = Vec::new();
+        let mut to_pubs = Vec::new();
         for &id in &ids {
-            if id != me {
-                terms_subs.push((
-                    id,
-                    sh.subscription(&agent_topic(id, names::GRADIENT_TERMS), qos::control())?,
-                ));
-            }
+            to_pubs.push(if id == me {
+                None
+            } else {
+                Some(sh.publisher(&agent_topic(id, names::INCOMING_TERMS), qos::control())?)
+            });
         }
+        let incoming = sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::control())?;
+        let others: Vec<AgentId> = ids.iter().copied().filter(|&id| id != me).collect();
         let world_status = sh.subscription(names::WORLD_STATUS, qos::control())?;
         Ok(AgentNode {
             s,
@@ -311,10 +322,12 @@ impl AgentNode {
             ids,
             sh,
             terms_pub,
+            to_pubs,
             wrench_pub,
             status_pub,
             states_sub,
-            terms_subs,
+            incoming,
+            others,
             world_status,
             fail_safe_ticks: 0,
             last_tick: 0,
@@ -441,18 +454,16 @@ impl AgentNode {
         if d.writer_count(&t) < 1 {
             missing.push(format!("writer of {t}"));
         }
-        for &id in &self.ids {
-            if id != self.me {
-                let t = r(agent_topic(id, names::GRADIENT_TERMS));
-                if d.writer_count(&t) < 1 {
-                    missing.push(format!("writer of {t}"));
-                }
+        for &id in &self.others {
+            let t = r(agent_topic(id, names::INCOMING_TERMS));
+            if d.reader_count(&t) < 1 {
+                missing.push(format!("reader of {t}"));
             }
         }
-        let t = r(agent_topic(self.me, names::GRADIENT_TERMS));
-        let c = d.reader_count(&t);
+        let t = r(agent_topic(self.me, names::INCOMING_TERMS));
+        let c = d.writer_count(&t);
         if c < n - 1 {
-            missing.push(format!("readers of {t}: {c} of {}", n - 1));
+            missing.push(format!("writers of {t}: {c} of {}", n - 1));
         }
         for leaf in [names::WRENCH, names::STATUS] {
             let t = r(agent_topic(self.me, leaf));
@@ -503,25 +514,54 @@ impl AgentNode {
         }
     }
 
-    /// Publishes my terms of tick k (`--inject-fault nan-terms@k` corrupts them).
-    fn publish_terms(&self, k: u64, own: &[GradientTerm]) -> Result<(), Abort> {
+    /// Publishes my terms of tick k: to each agent of my audience (the ones I sense) its own
+    /// on its `incoming_terms`, even when it is empty (so it knows it has my answer), and all
+    /// of them on my `gradient_terms` for tools (`--inject-fault nan-terms@k` corrupts them).
+    fn publish_terms(&self, k: u64, own: &[GradientTerm], st: &[StateMsg]) -> Result<(), Abort> {
         if self.faults.contains(&Fault::Kill(k)) {
-            warn!("{}: tick {k}: --inject-fault kill: SIGKILL to myself", self.name);
+            warn!(
+                "{}: tick {k}: --inject-fault kill: SIGKILL to myself",
+                self.name
+            );
             // SAFETY: plain syscalls on this process.
             unsafe {
                 libc::kill(libc::getpid(), libc::SIGKILL);
             }
         }
-        let mut m = nd::terms_msg(&self.clock, k, self.me, own);
-        if self.faults.contains(&Fault::NanTerms(k)) {
+        let corrupt = self.faults.contains(&Fault::NanTerms(k));
+        if corrupt {
             warn!("{}: tick {k}: injecting NaN gradient terms", self.name);
-            m.terms.push(formation_msgs::formation_msgs::GradientTerm {
-                target: self.me,
-                grad: [f64::NAN; 6],
-            });
         }
-        self.terms_pub.publish(m)?;
+        let obs: Vec<_> = st.iter().map(nd::observation_of).collect();
+        for t in nd::audience(&self.s, self.idx, &obs) {
+            let target = self.ids[t];
+            let mine: Vec<GradientTerm> =
+                own.iter().filter(|x| x.target == target).copied().collect();
+            let mut m = nd::terms_msg(&self.clock, k, self.me, &mine);
+            if corrupt {
+                m.terms.push(formation_msgs::formation_msgs::GradientTerm {
+                    target,
+                    grad: [f64::NAN; 6],
+                });
+            }
+            if let Some(p) = &self.to_pubs[t] {
+                p.publish(m)?;
+            }
+        }
+        self.terms_pub
+            .publish(nd::terms_msg(&self.clock, k, self.me, own))?;
         Ok(())
+    }
+
+    /// The agents (ids) whose terms addressed to me belong to tick k's sum: those that sense
+    /// me and that the world lists active.
+    fn senders(&self, st: &[StateMsg]) -> Vec<AgentId> {
+        let obs: Vec<_> = st.iter().map(nd::observation_of).collect();
+        nd::senders_to(&self.s, self.idx, &obs)
+            .into_iter()
+            .filter(|&j| st[j].active)
+            .map(|j| self.ids[j])
+            .collect()
     }
 
     /// Publishes u_i of tick k (`--inject-fault nan-u@k` etc. corrupt it).
@@ -537,7 +577,8 @@ impl AgentNode {
             warn!("{}: tick {k}: injecting a corrupt u ({bad})", self.name);
             u[0] = bad;
         }
-        self.wrench_pub.publish(nd::wrench_msg(&self.clock, k, &u))?;
+        self.wrench_pub
+            .publish(nd::wrench_msg(&self.clock, k, &u))?;
         self.last_tick = k;
         Ok(())
     }
@@ -551,7 +592,10 @@ impl AgentNode {
         let other = st.active && c != GuidPrefix::default() && c != self.sh.own_prefix();
         if !other {
             if self.not_controller_since.take().is_some() {
-                info!("{}: the world accepts this process now (tick {})", self.name, st.tick);
+                info!(
+                    "{}: the world accepts this process now (tick {})",
+                    self.name, st.tick
+                );
             }
             return Ok(true);
         }
@@ -591,17 +635,14 @@ impl AgentNode {
         Ok(())
     }
 
-    /// Reads every other agent's terms topic through the inbox.
+    /// Reads my `incoming_terms` through the inbox.
     fn read_terms(
         &mut self,
         mut put: impl FnMut(AgentId, GuidPrefix, GradientTerms),
     ) -> Result<(), Abort> {
-        for j in 0..self.terms_subs.len() {
-            let id = self.terms_subs[j].0;
-            for (m, writer) in self.terms_subs[j].1.take_all_from()? {
-                if self.inbox.terms(id, &m) {
-                    put(id, writer, m);
-                }
+        for (m, writer) in self.incoming.take_all_from()? {
+            if self.inbox.incoming(self.me, &self.others, &m) {
+                put(m.source, writer, m);
             }
         }
         Ok(())
@@ -668,7 +709,12 @@ impl AgentNode {
             })?;
             self.read_terms(|id, writer, m| {
                 if m.tick >= floor {
-                    terms.entry(m.tick).or_default().entry(id).or_default().push((writer, m));
+                    terms
+                        .entry(m.tick)
+                        .or_default()
+                        .entry(id)
+                        .or_default()
+                        .push((writer, m));
                 } else {
                     stale += 1;
                 }
@@ -701,21 +747,32 @@ impl AgentNode {
                         states.retain(|&t, _| t >= k);
                         terms.retain(|&t, _| t >= k);
                         self.phases.lap(0, &mut lap);
-                        let st: Vec<StateMsg> =
-                            states[&k].iter().map(|m| m.clone().unwrap_or_default()).collect();
+                        let st: Vec<StateMsg> = states[&k]
+                            .iter()
+                            .map(|m| m.clone().unwrap_or_default())
+                            .collect();
                         if !self.may_answer(&st[self.idx], tick_timeout)? {
                             k += 1;
                             phase_start = Instant::now();
                             continue;
                         }
                         let (own, failed) = self.compute_terms(k, &st);
-                        self.publish_terms(k, &own)?;
+                        self.publish_terms(k, &own, &st)?;
+                        let senders = self.senders(&st);
                         self.phases.lap(1, &mut lap);
-                        phase = Phase::Terms { own, failed };
+                        phase = Phase::Terms {
+                            own,
+                            failed,
+                            senders,
+                        };
                         phase_start = Instant::now();
                         progressed = true;
                     }
-                    Phase::Terms { own, failed } => {
+                    Phase::Terms {
+                        own,
+                        failed,
+                        senders,
+                    } => {
                         if newest_complete.is_some_and(|t| t > k) {
                             // The world stepped without my u (it counted me lost): join it.
                             self.inbox.counters.abandoned_ticks += 1;
@@ -724,16 +781,17 @@ impl AgentNode {
                             continue;
                         }
                         let st = &states[&k];
-                        let limit = if k == 0 { startup_timeout } else { tick_timeout };
-                        // The answer of every agent active at tick k, from its controller.
+                        let limit = if k == 0 {
+                            startup_timeout
+                        } else {
+                            tick_timeout
+                        };
+                        // The answer of every sender of tick k, from its controller.
                         let mut answers = Vec::new();
                         let mut missing = Vec::new();
-                        for (id, _) in &self.terms_subs {
+                        for id in senders {
                             let j = self.s.index_of(*id).unwrap_or(0);
-                            let Some(sj) = st[j].as_ref().filter(|m| m.active) else {
-                                continue; // not in the loop at tick k: nothing to wait for
-                            };
-                            let c = sj.controller;
+                            let c = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
                             let got = terms.get(&k).and_then(|r| r.get(id)).and_then(|v| {
                                 v.iter()
                                     .find(|(w, _)| c == GuidPrefix::default() || *w == c)
@@ -746,10 +804,12 @@ impl AgentNode {
                         if !missing.is_empty() && phase_start.elapsed() <= limit {
                             break; // keep waiting
                         }
-                        let others: Vec<AgentId> =
-                            self.terms_subs.iter().map(|(id, _)| *id).collect();
-                        for id in others {
-                            self.note_overdue(id, missing.contains(&id), &format!("lockstep tick {k}"));
+                        for id in self.others.clone() {
+                            self.note_overdue(
+                                id,
+                                missing.contains(&id),
+                                &format!("lockstep tick {k}"),
+                            );
                         }
                         if !missing.is_empty() {
                             self.inbox.counters.missing_terms += 1;
@@ -777,8 +837,11 @@ impl AgentNode {
                 }
             }
             if matches!(phase, Phase::States) {
-                let limit = if started { tick_timeout } else { startup_timeout }
-                    + Duration::from_secs(5);
+                let limit = if started {
+                    tick_timeout
+                } else {
+                    startup_timeout
+                } + Duration::from_secs(5);
                 if phase_start.elapsed() > limit {
                     return Err(Abort::Failed(format!(
                         "the world is gone: no complete set of states for tick {k} from /world within {:.1} s; this agent stops (its last u was for tick {})",
@@ -802,7 +865,7 @@ impl AgentNode {
             let j = self.s.index_of(*id).unwrap_or(0);
             let controller = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
             for (w, _) in v {
-                self.inbox.from_controller(w, &controller);
+                self.inbox.is_from_controller(w, &controller);
             }
         }
     }
@@ -834,6 +897,8 @@ impl AgentNode {
         // The tick whose terms were published and whose u is still owed, with its deadline.
         let mut pending: Option<Pending> = None;
         let mut terms_tick: Option<u64> = None;
+        // The senders of the newest tick answered (whose terms stopping is worth a warning).
+        let mut last_senders: Vec<AgentId> = Vec::new();
         loop {
             self.check_stop()?;
             let mut fresh_state = false;
@@ -852,10 +917,13 @@ impl AgentNode {
                 // Only the controller the world names for `id` (in its newest state).
                 let j = self.s.index_of(id).unwrap_or(0);
                 let controller = latest[j].as_ref().map(|s| s.controller).unwrap_or_default();
-                if !self.inbox.from_controller(&writer, &controller) {
+                if !self.inbox.is_from_controller(&writer, &controller) {
                     continue;
                 }
-                if other_terms.get(&id).is_none_or(|(old, _)| m.tick >= old.tick) {
+                if other_terms
+                    .get(&id)
+                    .is_none_or(|(old, _)| m.tick >= old.tick)
+                {
                     other_terms.insert(id, (m, Instant::now()));
                 }
             }
@@ -887,23 +955,25 @@ impl AgentNode {
                     }
                     if self.may_answer(&st[self.idx], tick_timeout)? {
                         let (own, failed) = self.compute_terms(k, &st);
-                        self.publish_terms(k, &own)?;
+                        self.publish_terms(k, &own, &st)?;
+                        let senders = self.senders(&st);
+                        last_senders.clone_from(&senders);
                         pending = Some(Pending {
                             tick: k,
                             states: st,
                             own,
                             failed,
+                            senders,
                             deadline: Instant::now() + period / 2,
                         });
                     }
                 }
             }
             if let Some(p) = pending.take() {
-                let all_in = self.terms_subs.iter().all(|(id, _)| {
-                    let j = self.s.index_of(*id).unwrap_or(0);
-                    !p.states[j].active
-                        || other_terms.get(id).is_some_and(|(m, _)| m.tick >= p.tick)
-                });
+                let all_in = p
+                    .senders
+                    .iter()
+                    .all(|id| other_terms.get(id).is_some_and(|(m, _)| m.tick >= p.tick));
                 if all_in || Instant::now() >= p.deadline {
                     if !all_in {
                         late_u += 1;
@@ -926,11 +996,12 @@ impl AgentNode {
                 )));
             }
             if running {
-                for (id, _) in self.terms_subs.iter().map(|(id, _)| (*id, ())).collect::<Vec<_>>() {
-                    let overdue = match other_terms.get(&id) {
-                        Some((_, t)) => t.elapsed() > tick_timeout,
-                        None => started.elapsed() > startup_timeout,
-                    };
+                for id in self.others.clone() {
+                    let overdue = last_senders.contains(&id)
+                        && match other_terms.get(&id) {
+                            Some((_, t)) => t.elapsed() > tick_timeout,
+                            None => started.elapsed() > startup_timeout,
+                        };
                     self.note_overdue(id, overdue, "realtime");
                 }
             }
@@ -953,11 +1024,10 @@ impl AgentNode {
     ) -> Result<(), Abort> {
         let k = p.tick;
         let mut all = p.own;
-        for (id, (m, _)) in other_terms {
-            let j = self.s.index_of(*id).unwrap_or(0);
-            if !p.states[j].active {
+        for id in &p.senders {
+            let Some((m, _)) = other_terms.get(id) else {
                 continue;
-            }
+            };
             if k.saturating_sub(m.tick) <= max_terms_age {
                 if let Some(t) = self.inbox.usable_terms(m, self.me) {
                     all.extend(t);
@@ -982,5 +1052,7 @@ struct Pending {
     states: Vec<StateMsg>,
     own: Vec<GradientTerm>,
     failed: bool,
+    /// Whose terms belong to this tick's sum.
+    senders: Vec<AgentId>,
     deadline: Instant,
 }

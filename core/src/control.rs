@@ -115,10 +115,21 @@ pub fn control_input(
     let Some(params) = s.index_of(me).map(|k| &s.agents[k]) else {
         return Vector6::zeros();
     };
+    control_from_total(s, params, state, &total_gradient(me, terms))
+}
+
+/// Theorem 1 given the summed gradient `g = grad_{x_i} P_i + sum_j grad_{x_i} P_j` (as
+/// [`total_gradient`] adds it): `u = -k v + g_i - J^-T g`; the fail-safe wrench at the
+/// representation singularity. [`control_input`] is this on the sum of its terms.
+pub fn control_from_total(
+    s: &Scenario,
+    params: &AgentParams,
+    state: &AgentState,
+    g: &Vector6<f64>,
+) -> Vector6<f64> {
     let Some(inv) = j_q_inv(&state.angles()) else {
-        return fail_safe(s, me, state);
+        return -params.k * state.v + gravity_vector(s, params);
     };
-    let g = total_gradient(me, terms);
     let force = -Vector3::new(g[0], g[1], g[2]);
     let torque = -(inv.transpose() * Vector3::new(g[3], g[4], g[5]));
     let u_grad = Vector6::new(

@@ -2,7 +2,7 @@
 //! `m pddot = f - m g e3`, `I_w omegadot + omega x (I_w omega) = tau`, `I_w = R I_body R^T`,
 //! `qdot = J_q(q)^-1 omega`. Integrated with classical RK4 at a fixed step, `u` held constant.
 
-use crate::geometry::{j_q_inv, rotation};
+use crate::geometry::{rotation, EulerTrig};
 use crate::scenario::AgentParams;
 use crate::state::AgentState;
 use nalgebra::{Matrix3, Vector3, Vector6};
@@ -22,21 +22,46 @@ pub fn derivative(
     s: &AgentState,
     u: &Vector6<f64>,
 ) -> (Vector6<f64>, Vector6<f64>) {
-    let q = s.angles();
-    let omega = s.angular_velocity();
-    let qdot = j_q_inv(&q).map_or(Vector3::repeat(f64::NAN), |inv| inv * omega);
-    let pdot = s.linear_velocity();
-    let force = Vector3::new(u[0], u[1], u[2]);
-    let torque = Vector3::new(u[3], u[4], u[5]);
-    let accel = force / params.mass - Vector3::new(0.0, 0.0, gravity);
-    let r = rotation(&q);
-    let i_w = r * Matrix3::from_diagonal(&params.inertia) * r.transpose();
-    let i_w_inv = r * Matrix3::from_diagonal(&params.inertia.map(|v| 1.0 / v)) * r.transpose();
-    let alpha = i_w_inv * (torque - omega.cross(&(i_w * omega)));
-    (
-        Vector6::new(pdot[0], pdot[1], pdot[2], qdot[0], qdot[1], qdot[2]),
-        Vector6::new(accel[0], accel[1], accel[2], alpha[0], alpha[1], alpha[2]),
-    )
+    Body::new(params, gravity).derivative(s, u)
+}
+
+/// What [`derivative`] needs of one body, with the inverse inertia computed once per RK4 step.
+struct Body<'a> {
+    params: &'a AgentParams,
+    gravity: f64,
+    inertia_inv: Vector3<f64>,
+}
+
+impl<'a> Body<'a> {
+    fn new(params: &'a AgentParams, gravity: f64) -> Self {
+        Body {
+            params,
+            gravity,
+            inertia_inv: params.inertia.map(|v| 1.0 / v),
+        }
+    }
+
+    fn derivative(&self, s: &AgentState, u: &Vector6<f64>) -> (Vector6<f64>, Vector6<f64>) {
+        let params = self.params;
+        let q = s.angles();
+        let trig = EulerTrig::new(&q);
+        let omega = s.angular_velocity();
+        let qdot = trig
+            .j_q_inv()
+            .map_or(Vector3::repeat(f64::NAN), |inv| inv * omega);
+        let pdot = s.linear_velocity();
+        let force = Vector3::new(u[0], u[1], u[2]);
+        let torque = Vector3::new(u[3], u[4], u[5]);
+        let accel = force / params.mass - Vector3::new(0.0, 0.0, self.gravity);
+        let r = trig.rotation();
+        let i_w = r * Matrix3::from_diagonal(&params.inertia) * r.transpose();
+        let i_w_inv = r * Matrix3::from_diagonal(&self.inertia_inv) * r.transpose();
+        let alpha = i_w_inv * (torque - omega.cross(&(i_w * omega)));
+        (
+            Vector6::new(pdot[0], pdot[1], pdot[2], qdot[0], qdot[1], qdot[2]),
+            Vector6::new(accel[0], accel[1], accel[2], alpha[0], alpha[1], alpha[2]),
+        )
+    }
 }
 
 /// One classical Runge-Kutta 4 step of length `h` with `u` held.
@@ -47,7 +72,8 @@ pub fn rk4_step(
     u: &Vector6<f64>,
     h: f64,
 ) -> AgentState {
-    let f = |st: &AgentState| derivative(params, gravity, st, u);
+    let body = Body::new(params, gravity);
+    let f = |st: &AgentState| body.derivative(st, u);
     let add = |st: &AgentState, (dx, dv): &(Vector6<f64>, Vector6<f64>), a: f64| AgentState {
         x: st.x + dx * a,
         v: st.v + dv * a,

@@ -13,6 +13,66 @@ pub fn rotation(q: &Vector3<f64>) -> Matrix3<f64> {
     (rx * ry * rz).into_inner()
 }
 
+/// The Euler angles with their sines and cosines, each computed once: [`rotation`] and
+/// [`j_q_inv`] of the same angles share them ([`EulerTrig::rotation`], [`EulerTrig::j_q_inv`]
+/// return exactly what those functions return).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerTrig {
+    q: Vector3<f64>,
+    sin: [f64; 3],
+    cos: [f64; 3],
+}
+
+impl EulerTrig {
+    pub fn new(q: &Vector3<f64>) -> EulerTrig {
+        let (s0, c0) = q[0].sin_cos();
+        let (s1, c1) = q[1].sin_cos();
+        let (s2, c2) = q[2].sin_cos();
+        EulerTrig {
+            q: *q,
+            sin: [s0, s1, s2],
+            cos: [c0, c1, c2],
+        }
+    }
+
+    /// `Rx(phi) Ry(theta) Rz(psi)`, equal to [`rotation`].
+    pub fn rotation(&self) -> Matrix3<f64> {
+        let rx = self.axis_rotation(0, [1.0, 0.0, 0.0]);
+        let ry = self.axis_rotation(1, [0.0, 1.0, 0.0]);
+        let rz = self.axis_rotation(2, [0.0, 0.0, 1.0]);
+        (rx * ry * rz).into_inner()
+    }
+
+    /// `J_q(q)^-1`, equal to [`j_q_inv`].
+    pub fn j_q_inv(&self) -> Option<Matrix3<f64>> {
+        j_q_inv_of(self.sin[0], self.cos[0], self.sin[1], self.cos[1])
+    }
+
+    /// nalgebra's `Rotation3::from_axis_angle` (0.33) about the unit axis `u`, the same
+    /// operations on the same numbers, with the sine and cosine already known.
+    fn axis_rotation(&self, k: usize, u: [f64; 3]) -> Rotation3<f64> {
+        let angle = self.q[k];
+        if angle == 0.0 {
+            return Rotation3::identity();
+        }
+        let [ux, uy, uz] = u;
+        let (sqx, sqy, sqz) = (ux * ux, uy * uy, uz * uz);
+        let (sin, cos) = (self.sin[k], self.cos[k]);
+        let one_m_cos = 1.0 - cos;
+        Rotation3::from_matrix_unchecked(Matrix3::new(
+            sqx + (1.0 - sqx) * cos,
+            ux * uy * one_m_cos - uz * sin,
+            ux * uz * one_m_cos + uy * sin,
+            ux * uy * one_m_cos + uz * sin,
+            sqy + (1.0 - sqy) * cos,
+            uy * uz * one_m_cos - ux * sin,
+            ux * uz * one_m_cos - uy * sin,
+            uy * uz * one_m_cos + ux * sin,
+            sqz + (1.0 - sqz) * cos,
+        ))
+    }
+}
+
 /// The paper's `J_q(q)`: `omega = J_q qdot`. Singular at `cos(theta) = 0`.
 pub fn j_q(q: &Vector3<f64>) -> Matrix3<f64> {
     let (sp, cp) = q[0].sin_cos();
@@ -24,6 +84,10 @@ pub fn j_q(q: &Vector3<f64>) -> Matrix3<f64> {
 pub fn j_q_inv(q: &Vector3<f64>) -> Option<Matrix3<f64>> {
     let (sp, cp) = q[0].sin_cos();
     let (st, ct) = q[1].sin_cos();
+    j_q_inv_of(sp, cp, st, ct)
+}
+
+fn j_q_inv_of(sp: f64, cp: f64, st: f64, ct: f64) -> Option<Matrix3<f64>> {
     if ct.abs() < 1e-12 {
         return None;
     }
@@ -86,6 +150,22 @@ mod tests {
             let [w, x, y, z] = quaternion(&q);
             let uq = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
             prop_assert!((uq.to_rotation_matrix().into_inner() - rotation(&q)).norm() < 1e-12);
+        }
+    }
+
+    proptest! {
+        /// The shared-trigonometry forms are the plain ones, bit for bit (zero angles too).
+        #[test]
+        fn euler_trig_is_exact(q in angles(), zero in 0usize..4) {
+            let mut q = q;
+            if zero < 3 {
+                q[zero] = if zero == 1 { -0.0 } else { 0.0 };
+            }
+            let t = EulerTrig::new(&q);
+            prop_assert_eq!(t.rotation(), rotation(&q));
+            prop_assert_eq!(t.j_q_inv(), j_q_inv(&q));
+            let bits = |m: Matrix3<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(t.rotation()), bits(rotation(&q)));
         }
     }
 

@@ -122,6 +122,108 @@ impl Candidates {
     }
 }
 
+/// A dense uniform grid over the bounding box of a point set: the points sorted by cell
+/// (x slowest, z fastest; ascending index inside a cell), so that a neighbourhood is 9
+/// contiguous runs of indices. Built in O(N) by a counting sort; no hashing, no allocation per
+/// query. `None` when a coordinate is not finite or the box would need far more cells than points.
+#[derive(Debug, Clone, Default)]
+pub struct CellGrid {
+    cell: f64,
+    origin: [i64; 3],
+    dims: [usize; 3],
+    /// `start[c]..start[c + 1]` is the run of cell `c` in `items`.
+    start: Vec<u32>,
+    items: Vec<u32>,
+    /// Cell of every point (scratch, kept to avoid reallocating).
+    of: Vec<u32>,
+}
+
+impl CellGrid {
+    /// Buckets `points` into cubic cells of side `cell` (> 0); `false` (and an unusable grid) when
+    /// a coordinate is not finite or the bounding box is too sparse to be worth a dense grid.
+    pub fn rebuild(&mut self, cell: f64, points: &[Vector3<f64>]) -> bool {
+        self.cell = cell;
+        self.start.clear();
+        self.items.clear();
+        self.of.clear();
+        let n = points.len();
+        if n == 0 || n >= u32::MAX as usize || !(cell > 0.0 && cell.is_finite()) {
+            return false;
+        }
+        let mut lo = [i64::MAX; 3];
+        let mut hi = [i64::MIN; 3];
+        for p in points {
+            let k = key(cell, p);
+            for a in 0..3 {
+                if k[a] == i64::MIN || k[a].unsigned_abs() > 1 << 40 {
+                    return false;
+                }
+                lo[a] = lo[a].min(k[a]);
+                hi[a] = hi[a].max(k[a]);
+            }
+        }
+        let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 1) as usize);
+        let cells = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
+        if cells > 8 * n + 4096 {
+            return false;
+        }
+        self.origin = lo;
+        self.dims = dims;
+        self.start.resize(cells + 1, 0);
+        for p in points {
+            let k = key(cell, p);
+            let c = ((k[0] - lo[0]) as usize * dims[1] + (k[1] - lo[1]) as usize) * dims[2]
+                + (k[2] - lo[2]) as usize;
+            self.of.push(c as u32);
+            self.start[c + 1] += 1;
+        }
+        for c in 0..cells {
+            self.start[c + 1] += self.start[c];
+        }
+        self.items.resize(n, 0);
+        let mut next = self.start.clone();
+        for (k, &c) in self.of.iter().enumerate() {
+            let slot = &mut next[c as usize];
+            self.items[*slot as usize] = k as u32;
+            *slot += 1;
+        }
+        true
+    }
+
+    pub fn cell(&self) -> f64 {
+        self.cell
+    }
+
+    /// Calls `f` with every point index in the 27 cells around point number `k` of the last
+    /// rebuild: a superset of the points within distance `cell` of it, each exactly once.
+    pub fn for_each_around(&self, k: usize, f: impl FnMut(usize)) {
+        self.for_each_within(k, 1, f)
+    }
+
+    /// Calls `f` with every point index in the `(2 reach + 1)^3` cells around point number `k`
+    /// of the last rebuild: a superset of the points within distance `reach * cell` of it, each
+    /// exactly once.
+    pub fn for_each_within(&self, k: usize, reach: usize, mut f: impl FnMut(usize)) {
+        let [nx, ny, nz] = self.dims;
+        let c = self.of[k] as usize;
+        let (x, y, z) = (c / (ny * nz), (c / nz) % ny, c % nz);
+        let z0 = z.saturating_sub(reach);
+        let z1 = (z + reach).min(nz - 1);
+        for xx in x.saturating_sub(reach)..=(x + reach).min(nx - 1) {
+            for yy in y.saturating_sub(reach)..=(y + reach).min(ny - 1) {
+                let row = (xx * ny + yy) * nz;
+                let (a, b) = (
+                    self.start[row + z0] as usize,
+                    self.start[row + z1 + 1] as usize,
+                );
+                for &j in &self.items[a..b] {
+                    f(j as usize);
+                }
+            }
+        }
+    }
+}
+
 fn key(cell: f64, p: &Vector3<f64>) -> [i64; 3] {
     // Non-finite coordinates all land in one cell; callers treat them as violations anyway.
     let f = |v: f64| {
@@ -178,6 +280,41 @@ mod tests {
             let fast = crate::control::gradient_terms(&s, a.id, &x, &near.of(k));
             assert_eq!(full, fast);
         }
+    }
+
+    /// Every point within `reach * cell` of a point is among `for_each_within`, once; the same
+    /// as the hashed grid for reach 1.
+    #[test]
+    fn cell_grid_covers_the_ball_once() {
+        let mut rng = Rng::new(5);
+        let pts: Vec<Vector3<f64>> = (0..400)
+            .map(|_| {
+                Vector3::new(
+                    rng.uniform(-10.0, 10.0),
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-10.0, 0.0),
+                )
+            })
+            .collect();
+        let mut g = CellGrid::default();
+        assert!(g.rebuild(1.25, &pts));
+        for reach in [1, 2] {
+            for (k, q) in pts.iter().enumerate().take(60) {
+                let mut near = Vec::new();
+                g.for_each_within(k, reach, |j| near.push(j));
+                let mut unique = near.clone();
+                unique.sort_unstable();
+                unique.dedup();
+                assert_eq!(unique.len(), near.len());
+                for (j, p) in pts.iter().enumerate() {
+                    if (p - q).norm() <= reach as f64 * 1.25 {
+                        assert!(near.contains(&j));
+                    }
+                }
+            }
+        }
+        assert!(!g.rebuild(1.0, &[Vector3::new(f64::NAN, 0.0, 0.0)]));
+        assert!(!g.rebuild(1e-6, &pts), "too sparse for a dense grid");
     }
 
     /// Every point within `cell` of a query is among `around`.

@@ -5,12 +5,78 @@
 use crate::control::{self, Observation};
 use crate::dynamics::rk4_step;
 use crate::grid::Candidates;
-use crate::monitor::{Margins, SpecMonitor};
+use crate::monitor::{Margins, PeriodChecker, SpecMonitor};
 use crate::potential;
 use crate::scenario::Scenario;
 use crate::state::AgentState;
 use crate::summary::{self, RunMeta, Summary};
 use nalgebra::Vector6;
+use std::sync::Mutex;
+
+/// Teams at least this large spread per-agent work over threads (when there are several).
+pub const PARALLEL_MIN_AGENTS: usize = 256;
+
+/// Worker threads for per-agent work (RK4, potentials): `FORMATION_THREADS` (`0` = the available
+/// parallelism), 1 when unset. One thread is the default because on a shared machine a second
+/// thread spawned per tick mostly waits for a core (measured: slower under load); on an idle
+/// multi-core machine `FORMATION_THREADS=0` is faster for large teams. The results never depend
+/// on it: every agent's numbers are computed by the same code from the same inputs, whichever
+/// thread runs it, and they are combined in agent order.
+pub fn worker_threads() -> usize {
+    static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *THREADS.get_or_init(|| {
+        match std::env::var("FORMATION_THREADS")
+            .ok()
+            .and_then(|v| v.trim().parse::<usize>().ok())
+        {
+            Some(0) => std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
+            Some(k) => k,
+            None => 1,
+        }
+        .clamp(1, 64)
+    })
+}
+
+/// Calls `work(i, slots_of_i)` for every agent i, where `items` holds `per` slots per agent
+/// (agent-major): in contiguous blocks of agents on [`worker_threads`] threads for large teams,
+/// in order on this thread otherwise.
+pub(crate) fn for_each_chunk<T: Send>(
+    items: &mut [T],
+    per: usize,
+    work: impl Fn(usize, &mut [T]) + Sync,
+) {
+    if per == 0 || items.is_empty() {
+        return;
+    }
+    let n = items.len() / per;
+    let threads = if n >= PARALLEL_MIN_AGENTS {
+        worker_threads().min(n)
+    } else {
+        1
+    };
+    let run = |first: usize, block: &mut [T]| {
+        for (k, slots) in block.chunks_mut(per).enumerate() {
+            work(first + k, slots);
+        }
+    };
+    if threads <= 1 {
+        return run(0, items);
+    }
+    let agents = n.div_ceil(threads);
+    std::thread::scope(|scope| {
+        let mut blocks = items.chunks_mut(agents * per).enumerate();
+        let mine = blocks.next();
+        for (b, block) in blocks {
+            let run = &run;
+            scope.spawn(move || run(b * agents, block));
+        }
+        if let Some((_, block)) = mine {
+            run(0, block);
+        }
+    });
+}
 
 /// Per-agent quantities the summary reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +111,32 @@ pub struct World {
     rows: Vec<Vec<f64>>,
     /// Largest edge error at every tick (cheap; kept even without recording, for stall detection).
     error_history: Vec<f64>,
+    /// Scratch of [`World::step`]: every body's states along the period (agent-major) and the
+    /// monitor's candidate lists.
+    path: Vec<AgentState>,
+    checker: PeriodChecker,
+    /// gamma and beta of every agent at the current tick as the in-process controller
+    /// evaluated them ([`crate::sim::controls`]), so that the tick's record need not
+    /// evaluate the potentials again.
+    evaluations: Evaluations,
+}
+
+/// gamma and beta of every agent (`None` where its potential is undefined) at one tick.
+type TickEvaluations = (u64, Vec<Option<(f64, f64)>>);
+
+#[derive(Debug, Default)]
+struct Evaluations(Mutex<Option<TickEvaluations>>);
+
+impl Evaluations {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<TickEvaluations>> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Clone for Evaluations {
+    fn clone(&self) -> Self {
+        Evaluations(Mutex::new(self.lock().clone()))
+    }
 }
 
 /// Number of recorded values per agent in a trajectory row: x(6) v(6) gamma beta u(6).
@@ -79,6 +171,9 @@ impl World {
             recording: true,
             rows: Vec::new(),
             error_history: Vec::new(),
+            path: Vec::new(),
+            checker: PeriodChecker::default(),
+            evaluations: Evaluations::default(),
         }
     }
 
@@ -131,6 +226,13 @@ impl World {
         &self.stats
     }
 
+    /// Hands the world gamma and beta of every agent at the current tick, as the controller
+    /// evaluated them on these very states (`None`: potential undefined), so that
+    /// [`World::step`] records them instead of evaluating the potentials again.
+    pub(crate) fn keep_evaluations(&self, evaluations: Vec<Option<(f64, f64)>>) {
+        *self.evaluations.lock() = Some((self.tick, evaluations));
+    }
+
     /// Whether every tick of [0, t_final] was stepped.
     pub fn done(&self) -> bool {
         self.tick >= self.scenario.ticks()
@@ -167,12 +269,30 @@ impl World {
         let substeps = s.substeps();
         let h = s.control_period / substeps as f64;
         let t0 = self.time();
-        for sub in 1..=substeps {
-            for (i, state) in self.states.iter_mut().enumerate() {
-                *state = rk4_step(&s.agents[i], s.gravity, state, &u[i], h);
+        // The bodies do not interact: each is integrated over the whole period on its own,
+        // keeping every substep's state, and the monitor then checks the substeps in order.
+        let m = substeps as usize;
+        self.path.clear();
+        if let Some(&first) = self.states.first() {
+            self.path.resize(n * m, first);
+        }
+        let states = &self.states;
+        for_each_chunk(&mut self.path, m, |i, out| {
+            let mut st = states[i];
+            for slot in out {
+                st = rk4_step(&s.agents[i], s.gravity, &st, &u[i], h);
+                *slot = st;
             }
-            let t = t0 + sub as f64 * h;
-            self.margins = self.monitor.observe(s, t, &self.states);
+        });
+        let (monitor, margins) = (&mut self.monitor, &mut self.margins);
+        self.checker
+            .check(s, &self.states, &self.path, m, |sub, now| {
+                let t = t0 + (sub + 1) as f64 * h;
+                monitor.record(t, &now);
+                *margins = now;
+            });
+        for (i, state) in self.states.iter_mut().enumerate() {
+            *state = self.path[i * m + m - 1];
         }
         self.tick += 1;
         if self.done() {
@@ -186,14 +306,27 @@ impl World {
     fn observe_tick(&mut self, u: Option<&[Vector6<f64>]>) {
         let s = &self.scenario;
         let t = self.time();
-        let near = Candidates::new(s, self.observations());
+        let kept = match self.evaluations.lock().take() {
+            Some((tick, ev)) if tick == self.tick && ev.len() == s.agents.len() => Some(ev),
+            _ => None,
+        };
+        let near = kept
+            .is_none()
+            .then(|| Candidates::new(s, self.observations()));
         let mut row = Vec::with_capacity(1 + PER_AGENT * s.agents.len() + 5);
         row.push(t);
         for (i, a) in s.agents.iter().enumerate() {
             let x = self.states[i].x;
-            let (gamma, beta) = match control::evaluate(s, a.id, &x, &near.of(i)) {
-                Ok(ev) => (ev.gamma, ev.beta),
-                Err(_) => {
+            let evaluated = match (&kept, &near) {
+                (Some(ev), _) => ev[i],
+                (None, Some(near)) => control::evaluate(s, a.id, &x, &near.of(i))
+                    .ok()
+                    .map(|ev| (ev.gamma, ev.beta)),
+                (None, None) => unreachable!("either kept or recomputed"),
+            };
+            let (gamma, beta) = match evaluated {
+                Some(gb) => gb,
+                None => {
                     let g =
                         potential::gamma(s, a.id, &x, |j| s.index_of(j).map(|k| self.states[k].x));
                     (g, 0.0)

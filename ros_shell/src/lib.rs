@@ -137,6 +137,9 @@ pub mod names {
     pub const ODOM: &str = "odom";
     pub const WRENCH: &str = "wrench";
     pub const GRADIENT_TERMS: &str = "gradient_terms";
+    /// `/agent_<i>/incoming_terms`: the gradient terms addressed to agent i, one message per
+    /// sender that senses it (the agents' control path; `gradient_terms` is for tools).
+    pub const INCOMING_TERMS: &str = "incoming_terms";
     pub const STATUS: &str = "status";
     /// The DDS topic name of a ROS topic (`/a/b` -> `rt/a/b`).
     pub fn dds_topic(ros_topic: &str) -> String {
@@ -613,9 +616,11 @@ impl Shell {
     pub fn subscription<M: RosMessage>(&mut self, name: &str, qos: QosProfile) -> Result<Sub<M>> {
         let ros_topic = &self.resolve(name);
         let topic = self.topic::<M>(ros_topic, &qos)?;
-        let mut inner =
-            retry_when_busy(|| self.node.create_subscription::<M>(&topic, Some(qos.clone())))
-                .map_err(|e| anyhow!("cannot create subscription on {ros_topic}: {e}"))?;
+        let mut inner = retry_when_busy(|| {
+            self.node
+                .create_subscription::<M>(&topic, Some(qos.clone()))
+        })
+        .map_err(|e| anyhow!("cannot create subscription on {ros_topic}: {e}"))?;
         let token = mio1::Token(self.next_token);
         self.next_token += 1;
         self.poll
@@ -885,10 +890,7 @@ mod env_logger_lite {
 
     /// See [`Logger::noise`] (docs/security.md, "Logs").
     const SECURITY_NOISE: &[(&str, &str)] = &[
-        (
-            "rustdds::rtps::message_receiver",
-            "Submessage decoding failed: SecurityError",
-        ),
+        ("rustdds::rtps::message_receiver", "SecurityError"),
         ("rustdds", "Could not find a remote EndpointCryptoHandle"),
     ];
 

@@ -114,6 +114,29 @@ pub fn state_of(m: &fm::AgentState) -> AgentState {
     }
 }
 
+/// The agents (indices into `s.agents`) that agent `j`'s potential depends on at a tick, other
+/// than itself: the ones it senses. Agent j sends each of them their gradient terms on their
+/// `/agent_<t>/incoming_terms`, and nobody else (an agent does not receive what it cannot
+/// use). `obs` holds every agent's observation in `s.agents` order. The predicate is
+/// `control::sensed` itself, so sender and receiver decide alike, bit for bit.
+pub fn audience(s: &Scenario, j: usize, obs: &[Observation]) -> Vec<usize> {
+    formation_core::control::sensed(&s.agents[j], &obs[j].x, obs)
+        .into_iter()
+        .filter_map(|o| s.index_of(o.id))
+        .collect()
+}
+
+/// The agents (indices) whose audience includes agent `me`: whose terms `me` waits for.
+pub fn senders_to(s: &Scenario, me: usize, obs: &[Observation]) -> Vec<usize> {
+    (0..s.agents.len())
+        .filter(|&j| {
+            j != me
+                && !formation_core::control::sensed(&s.agents[j], &obs[j].x, &obs[me..=me])
+                    .is_empty()
+        })
+        .collect()
+}
+
 /// The observation an agent makes of a state message.
 pub fn observation_of(m: &fm::AgentState) -> Observation {
     Observation {

@@ -126,7 +126,10 @@ mod tests {
         p.add(0, Duration::from_micros(5));
         p.add(1, Duration::from_micros(7));
         p.add(0, Duration::from_micros(5));
-        assert_eq!(p.totals, vec![Duration::from_micros(10), Duration::from_micros(7)]);
+        assert_eq!(
+            p.totals,
+            vec![Duration::from_micros(10), Duration::from_micros(7)]
+        );
     }
 
     #[test]

@@ -382,7 +382,8 @@ def main():
     graph_done = params_done = False
     last_graph = 0.0
     expected_topics = {f"/agent_{i}/{leaf}" for i in AGENTS
-                       for leaf in ("state", "gradient_terms", "wrench", "status", "odom")}
+                       for leaf in ("state", "gradient_terms", "incoming_terms", "wrench",
+                                    "status", "odom")}
     expected_topics |= {"/world/status", "/world/states", "/clock", "/tf", "/world/markers",
                         "/diagnostics"}
     while launcher.poll() is None:

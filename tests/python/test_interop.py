@@ -69,6 +69,7 @@ import yaml  # noqa: E402  (after the check above)
 EXPECTED_TYPES = {
     **{f"/agent_{i}/state": "formation_msgs/msg/AgentState" for i in AGENTS},
     **{f"/agent_{i}/gradient_terms": "formation_msgs/msg/GradientTerms" for i in AGENTS},
+    **{f"/agent_{i}/incoming_terms": "formation_msgs/msg/GradientTerms" for i in AGENTS},
     **{f"/agent_{i}/wrench": "geometry_msgs/msg/WrenchStamped" for i in AGENTS},
     **{f"/agent_{i}/status": "formation_msgs/msg/NodeStatus" for i in AGENTS},
     **{f"/agent_{i}/odom": "nav_msgs/msg/Odometry" for i in AGENTS},
@@ -262,7 +263,7 @@ def test_publishers_and_subscribers_by_node(rt):
     ap = {t for t, _ in by["/agent_2"]["publishers"]}
     assert {"/agent_2/wrench", "/agent_2/gradient_terms", "/agent_2/status"} <= ap, ap
     sub = {t for t, _ in by["/agent_2"]["subscribers"]}
-    assert "/world/states" in sub, sub
+    assert {"/world/states", "/agent_2/incoming_terms"} <= sub, sub
     # No node of the run subscribes /clock (ros2-client's Spinner would, as a second type).
     for n in NODES:
         assert "/clock" not in {t for t, _ in by[n]["subscribers"]}, n

@@ -2,8 +2,8 @@
 //! scenario, nodes started by hand in a private network namespace:
 //!
 //! * a rogue process (`rogue`, ros_shell/src/bin/rogue.rs) publishing, every tick, NaN wrenches
-//!   for agent 2, stale wrenches for agent 3, NaN gradient terms as agent 4, terms with a
-//!   wrong source id on agent 1's topic, forged `/world/states` (a second world) and a fake
+//!   for agent 2, stale wrenches for agent 3, NaN gradient terms as agent 4 to every other
+//!   agent, terms with an unknown source id to agent 1, forged `/world/states` (a second world) and a fake
 //!   DONE on /world/status: nothing of it is used (the run is byte-identical to
 //!   `formation simulate`), and every kind is counted where it was refused;
 //! * a real agent sending NaN, infinite and over-bound wrenches and NaN terms
@@ -64,7 +64,10 @@ kill $R; wait
         .find_map(|l| l.strip_prefix("rogue: attacked "))
         .and_then(|l| l.split(' ').next()?.parse().ok())
         .unwrap_or(0);
-    assert!(attacked > 1000, "the rogue attacked only {attacked} ticks:\n{rogue}");
+    assert!(
+        attacked > 1000,
+        "the rogue attacked only {attacked} ticks:\n{rogue}"
+    );
 
     // Nothing the rogue sent was used: the trajectory is the in-process one, bit for bit.
     let sim = scratch("rogue-sim");
@@ -84,7 +87,10 @@ kill $R; wait
     // ... and every kind was refused and counted where it arrived.
     let s = summary(&dir);
     let f = &s["faults"];
-    assert!(f["rejected_wrenches"]["foreign_writer"].as_u64().unwrap() >= attacked, "{f}");
+    assert!(
+        f["rejected_wrenches"]["foreign_writer"].as_u64().unwrap() >= attacked,
+        "{f}"
+    );
     let dups: Vec<u64> = f["duplicate_controllers"]
         .as_array()
         .unwrap()
@@ -98,16 +104,20 @@ kill $R; wait
     for id in 1..=4 {
         let c = inbox(&dir, id);
         // The forged /world/states (a second "world").
-        assert!(c["foreign_states"].as_u64().unwrap() >= attacked / 2, "agent {id}: {c}");
+        assert!(
+            c["foreign_states"].as_u64().unwrap() >= attacked / 2,
+            "agent {id}: {c}"
+        );
     }
     for id in [1, 2, 3] {
-        // Agent 4's NaN terms from the rogue (agent 4 does not read its own topic).
-        assert!(inbox(&dir, id)["foreign_terms"].as_u64().unwrap() > 0, "agent {id}");
+        // Agent 4's NaN terms, forged by the rogue.
+        assert!(
+            inbox(&dir, id)["foreign_terms"].as_u64().unwrap() > 0,
+            "agent {id}"
+        );
     }
-    for id in [2, 3, 4] {
-        // Terms on agent 1's topic claiming another source.
-        assert!(inbox(&dir, id)["unknown_id"].as_u64().unwrap() > 0, "agent {id}");
-    }
+    // Terms to agent 1 claiming a source that is not in the scenario.
+    assert!(inbox(&dir, 1)["unknown_id"].as_u64().unwrap() > 0);
     // The fake DONE did not end the run early.
     assert_eq!(s["ticks"], 3000);
 }
@@ -144,12 +154,18 @@ wait
         .map(|c| c["ticks"].as_u64().unwrap())
         .collect();
     assert_eq!(fs, [0, 3, 0, 0], "{f}");
-    // Agent 3's NaN terms of tick 150 were refused by every agent that reads them.
-    for id in [1, 2, 4] {
-        assert_eq!(inbox(&dir, id)["non_finite_terms"], 1, "agent {id}");
-    }
+    // Agent 3's NaN terms of tick 150 went to the agents it senses at that tick (2 and 4: at
+    // t = 1.5 s agent 1 is outside its sensing radius, so it gets no terms from 3), and each
+    // refused them.
+    let refused: Vec<u64> = (1..=4)
+        .map(|id| inbox(&dir, id)["non_finite_terms"].as_u64().unwrap())
+        .collect();
+    assert_eq!(refused, [0, 1, 0, 1]);
     // No NaN reached the trajectory, and the formation still converges safely.
     let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
-    assert!(!csv.contains("NaN") && !csv.contains("inf"), "non-finite numbers in trajectory.csv");
+    assert!(
+        !csv.contains("NaN") && !csv.contains("inf"),
+        "non-finite numbers in trajectory.csv"
+    );
     assert_converged(&s, 1e-3);
 }

@@ -31,7 +31,10 @@ fn run_script(dir: &Path, script: &str, limit: Duration) -> String {
     let o = run_bounded(&mut netns_script(script), limit, "hand-started nodes");
     let stdout = String::from_utf8_lossy(&o.stdout).to_string();
     let world_log = std::fs::read_to_string(dir.join("world.log")).unwrap_or_default();
-    format!("{stdout}\n--- stderr\n{}\n--- world.log\n{world_log}", String::from_utf8_lossy(&o.stderr))
+    format!(
+        "{stdout}\n--- stderr\n{}\n--- world.log\n{world_log}",
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 fn log(dir: &Path, name: &str) -> String {
@@ -72,14 +75,30 @@ wait $R; echo "restarted_exit=$?"
     assert_eq!(f["lost"][0]["tick"], 300, "{f}");
     assert_eq!(f["rejoined"][0]["id"], 3, "{f}");
     assert!(f["rejoined"][0]["tick"].as_u64().unwrap() > 300, "{f}");
-    assert!(f["fail_safe_ticks"][2]["ticks"].as_u64().unwrap() >= 1, "{f}");
-    assert!(f["duplicate_controllers"].as_array().unwrap().is_empty(), "{f}");
+    assert!(
+        f["fail_safe_ticks"][2]["ticks"].as_u64().unwrap() >= 1,
+        "{f}"
+    );
+    assert!(
+        f["duplicate_controllers"].as_array().unwrap().is_empty(),
+        "{f}"
+    );
     assert_converged(&s, 1e-3);
     let world = log(&dir, "world.log");
     assert!(world.contains("/agent_3 LOST at tick 300"), "{world}");
     assert!(world.contains("/agent_3 rejoined"), "{world}");
-    // The others said whose terms they went on without.
-    assert!(log(&dir, "agent_1.log").contains("going on without the terms of /agent_3"));
+    // The agents that agent 3 senses at tick 300 (and so wait for) said whose terms they went
+    // on without.
+    let waited = [1, 2, 4]
+        .iter()
+        .filter(|id| {
+            log(&dir, &format!("agent_{id}.log")).contains("going on without the terms of /agent_3")
+        })
+        .count();
+    assert!(
+        waited >= 1,
+        "no agent reports going on without agent 3's terms"
+    );
 }
 
 #[test]

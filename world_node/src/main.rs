@@ -28,9 +28,9 @@ use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
-use roster::{Offer, Roster};
 use ros_shell::stats::Phases;
 use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
+use roster::{Offer, Roster};
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -413,7 +413,10 @@ impl WorldNode {
         for lost in self.sh.lost_participants() {
             for i in 0..self.ids.len() {
                 if self.roster.has_controller(i, &lost.participant) {
-                    gone.push((i, format!("its process left the DDS graph ({})", lost.reason)));
+                    gone.push((
+                        i,
+                        format!("its process left the DDS graph ({})", lost.reason),
+                    ));
                 }
             }
         }
@@ -459,9 +462,11 @@ impl WorldNode {
     fn log_reject(&mut self, i: usize, offer: &Offer, k: u64) {
         self.warned_rejects += 1;
         let n = self.warned_rejects;
-        if n <= 20 || n % 1000 == 0 {
+        if n <= 20 || n.is_multiple_of(1000) {
             let what = match offer {
-                Offer::Unusable(r) => format!("unusable ({}): the body gets the fail-safe wrench", r.key()),
+                Offer::Unusable(r) => {
+                    format!("unusable ({}): the body gets the fail-safe wrench", r.key())
+                }
                 Offer::Dropped(r) => format!("dropped ({})", r.key()),
                 _ => return,
             };
@@ -695,12 +700,16 @@ impl WorldNode {
             }
             loop {
                 self.check_stop()?;
-                self.take_wrenches(w, |_| k..=k, |i, offer, _| match offer {
-                    Offer::Accept(x) | Offer::Adopt(x) => u[i] = Some(Some(x)),
-                    Offer::Unusable(_) => u[i] = Some(None),
-                    Offer::Revive => revived[i] = true,
-                    Offer::Dropped(_) => {}
-                })?;
+                self.take_wrenches(
+                    w,
+                    |_| k..=k,
+                    |i, offer, _| match offer {
+                        Offer::Accept(x) | Offer::Adopt(x) => u[i] = Some(Some(x)),
+                        Offer::Unusable(_) => u[i] = Some(None),
+                        Offer::Revive => revived[i] = true,
+                        Offer::Dropped(_) => {}
+                    },
+                )?;
                 if let Some(rec) = &self.rec {
                     rec.drain_terms();
                 }
@@ -710,8 +719,8 @@ impl WorldNode {
                 }
                 self.notice_lost_agents(w)?;
                 if Instant::now() >= deadline {
-                    for i in 0..n {
-                        if self.roster.is_active(i) && u[i].is_none() {
+                    for (i, ui) in u.iter().enumerate() {
+                        if self.roster.is_active(i) && ui.is_none() {
                             let why = format!(
                                 "no u for tick {k} within {:.1} s (process lost or stuck)",
                                 timeout.as_secs_f64()
@@ -732,7 +741,10 @@ impl WorldNode {
                     self.rejoin(
                         w,
                         i,
-                        &format!("a process answers again (a late u); in the loop from tick {}", k + 1),
+                        &format!(
+                            "a process answers again (a late u); in the loop from tick {}",
+                            k + 1
+                        ),
                     );
                 }
             }
@@ -794,9 +806,7 @@ impl WorldNode {
                     .roster
                     .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
                 if let Offer::Dropped(r) = &offer {
-                    if *r == roster::Reject::ForeignWriter
-                        && self.roster.rejected(*r) == 1
-                    {
+                    if *r == roster::Reject::ForeignWriter && self.roster.rejected(*r) == 1 {
                         error!(
                             "/world: two processes claim /agent_{}: participant {} is not its controller {}; its wrenches are dropped (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
                             self.ids[i],
@@ -877,14 +887,14 @@ impl WorldNode {
             }
             self.phases.lap(1, &mut lap);
             self.notice_lost_agents(w)?;
-            if k % 200 == 0 {
+            if k.is_multiple_of(200) {
                 self.scan_for_duplicates(k);
             }
-            for i in 0..n {
-                if self.roster.is_active(i) && last_new[i].elapsed() > tick_timeout {
+            for (i, t) in last_new.iter().enumerate() {
+                if self.roster.is_active(i) && t.elapsed() > tick_timeout {
                     let why = format!(
                         "no new u for {:.1} s (process lost or stuck)",
-                        last_new[i].elapsed().as_secs_f64()
+                        t.elapsed().as_secs_f64()
                     );
                     self.lose(w, i, why)?;
                 }
@@ -949,11 +959,15 @@ impl WorldNode {
         let newest: Vec<u64> = u.iter().map(|x| x.map_or(0, |(t, _)| t)).collect();
         let mut fresh = Vec::new();
         let mut revived = Vec::new();
-        self.take_wrenches(w, |i| newest[i]..=k, |i, offer, tick| match offer {
-            Offer::Accept(x) | Offer::Adopt(x) => fresh.push((i, tick, x)),
-            Offer::Revive => revived.push(i),
-            _ => {}
-        })?;
+        self.take_wrenches(
+            w,
+            |i| newest[i]..=k,
+            |i, offer, tick| match offer {
+                Offer::Accept(x) | Offer::Adopt(x) => fresh.push((i, tick, x)),
+                Offer::Revive => revived.push(i),
+                _ => {}
+            },
+        )?;
         for i in revived {
             last_new[i] = Instant::now();
             self.rejoin(w, i, "a process answers again (a late u)");

@@ -329,7 +329,10 @@ mod tests {
     fn the_pinned_controller_is_accepted_and_others_dropped() {
         let mut r = Roster::new(&[1, 2], 1e3);
         r.pin(0, A);
-        assert_eq!(r.offer(0, A, Some(5), 5..=5, u(1.0), 5), Offer::Accept(u(1.0)));
+        assert_eq!(
+            r.offer(0, A, Some(5), 5..=5, u(1.0), 5),
+            Offer::Accept(u(1.0))
+        );
         assert_eq!(
             r.offer(0, B, Some(5), 5..=5, u(1.0), 5),
             Offer::Dropped(Reject::ForeignWriter)
@@ -380,7 +383,10 @@ mod tests {
     #[test]
     fn the_first_writer_is_pinned_when_none_was_known() {
         let mut r = Roster::new(&[1], 1e3);
-        assert_eq!(r.offer(0, B, Some(0), 0..=0, u(1.0), 0), Offer::Accept(u(1.0)));
+        assert_eq!(
+            r.offer(0, B, Some(0), 0..=0, u(1.0), 0),
+            Offer::Accept(u(1.0))
+        );
         assert_eq!(r.controller(0), B);
         assert_eq!(
             r.offer(0, A, Some(0), 0..=0, u(1.0), 0),
@@ -403,7 +409,10 @@ mod tests {
         assert_eq!(r.controller(0), A);
         assert_eq!(r.offer(0, B, Some(19), 20..=20, u(1.0), 20), Offer::Revive);
         assert_eq!(r.controller(0), B);
-        assert_eq!(r.offer(0, B, Some(20), 20..=20, u(1.0), 20), Offer::Adopt(u(1.0)));
+        assert_eq!(
+            r.offer(0, B, Some(20), 20..=20, u(1.0), 20),
+            Offer::Adopt(u(1.0))
+        );
         assert!(r.rejoin(0, 21, 0.21, "restarted".into()));
         assert!(r.is_active(0));
         // the old process, should it come back, is now the foreign one, but not reported as a

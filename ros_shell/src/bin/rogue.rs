@@ -6,8 +6,9 @@
 //! Attacks (`KIND:ID[:VALUE]`):
 //! * `wrench:ID:nan|inf|huge|zero` on `/agent_ID/wrench` (a second controller for ID);
 //! * `stale-wrench:ID` on `/agent_ID/wrench`, stamped with the previous tick;
-//! * `terms:ID:nan|huge` on `/agent_ID/gradient_terms`, aimed at every agent in `--ids`;
-//! * `wrong-source:ID` on `/agent_ID/gradient_terms`, claiming source ID + 1000;
+//! * `terms:ID:nan|huge`: forged terms of agent ID, on the `incoming_terms` of every other
+//!   agent in `--ids`;
+//! * `wrong-source:ID` on `/agent_ID/incoming_terms`, claiming source ID + 1000;
 //! * `state:ID:nan|far` on `/world/states`: every agent of `--ids`, agent ID's numbers forged
 //!   (a second world);
 //! * `status:done` on `/world/status` (a fake end of the run).
@@ -26,7 +27,7 @@ use std::time::Duration;
 enum Attack {
     Wrench(Pub<WrenchStamped>, f64),
     StaleWrench(Pub<WrenchStamped>),
-    Terms(Pub<GradientTerms>, u32, f64),
+    Terms(Vec<(u32, Pub<GradientTerms>)>, u32, f64),
     WrongSource(Pub<GradientTerms>, u32),
     State(Pub<AgentStates>, u32, f64),
     Status(Pub<NodeStatus>),
@@ -89,13 +90,18 @@ fn main() -> Result<()> {
             "stale-wrench" => {
                 Attack::StaleWrench(sh.publisher(&agent_topic(id, names::WRENCH), c)?)
             }
-            "terms" => Attack::Terms(
-                sh.publisher(&agent_topic(id, names::GRADIENT_TERMS), c)?,
-                id,
-                v?,
-            ),
+            "terms" => {
+                let mut to = Vec::new();
+                for &t in ids.iter().filter(|&&t| t != id) {
+                    to.push((
+                        t,
+                        sh.publisher(&agent_topic(t, names::INCOMING_TERMS), c.clone())?,
+                    ));
+                }
+                Attack::Terms(to, id, v?)
+            }
             "wrong-source" => Attack::WrongSource(
-                sh.publisher(&agent_topic(id, names::GRADIENT_TERMS), c)?,
+                sh.publisher(&agent_topic(id, names::INCOMING_TERMS), c)?,
                 id,
             ),
             "state" => Attack::State(sh.publisher(names::WORLD_STATES, c)?, id, v?),
@@ -135,27 +141,26 @@ fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
             k.saturating_sub(1),
             &Vector6::from_element(1e3),
         )),
-        Attack::Terms(p, id, v) => {
-            let terms = ids
-                .iter()
-                .map(|&target| GradientTerm {
-                    target,
-                    grad: [*v; 6],
-                })
-                .collect();
-            p.publish(GradientTerms {
-                header: ros_shell::header(clock.stamp(k), "world"),
-                tick: k,
-                source: *id,
-                terms,
-            })
+        Attack::Terms(to, id, v) => {
+            for (target, p) in to {
+                p.publish(GradientTerms {
+                    header: ros_shell::header(clock.stamp(k), "world"),
+                    tick: k,
+                    source: *id,
+                    terms: vec![GradientTerm {
+                        target: *target,
+                        grad: [*v; 6],
+                    }],
+                })?;
+            }
+            Ok(())
         }
         Attack::WrongSource(p, id) => p.publish(GradientTerms {
             header: ros_shell::header(clock.stamp(k), "world"),
             tick: k,
             source: id + 1000,
             terms: vec![GradientTerm {
-                target: ids[0],
+                target: *id,
                 grad: [1e6; 6],
             }],
         }),
