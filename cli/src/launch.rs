@@ -487,9 +487,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             // An agent died mid-run: the world holds its body on the fail-safe wrench and the
             // others go on; with --respawn it is started again and rejoins.
             if died[i - 1].is_none() {
-                let at = progress
-                    .last
-                    .map_or(String::new(), |(k, _, t, _, _)| format!(" after tick {k} (t = {t:.2} s)"));
+                let at = progress.last.map_or(String::new(), |(k, _, t, _, _)| {
+                    format!(" after tick {k} (t = {t:.2} s)")
+                });
                 let msg = format!("{} {}{at}", procs[i].name, describe(&st));
                 eprintln!(
                     "{}!! {msg}: the world holds its body on the fail-safe wrench; the run goes on",
@@ -505,7 +505,13 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 let a = &s.agents[i - 1];
                 let name = format!("agent_{}", a.id);
                 let log = logs.join(format!("{name}.restart{}.log", restarts + 1));
-                let p = spawn(&format!("/{name}"), &agent_bin, &agent_args(a.id), &log, domain)?;
+                let p = spawn(
+                    &format!("/{name}"),
+                    &agent_bin,
+                    &agent_args(a.id),
+                    &log,
+                    domain,
+                )?;
                 eprintln!(
                     "restarted /{name} (restart {} of {}, pid {}, log {})",
                     restarts + 1,

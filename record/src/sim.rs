@@ -56,7 +56,11 @@ pub fn record_world_tick(
     rec.advance(stamp)?;
     for (i, a) in w.scenario().agents.iter().enumerate() {
         let st = &w.states()[i];
-        rec.write(&topics.state[i], &nd::state_msg(clock, k, a.id, st, true, [0; 12]), stamp)?;
+        rec.write(
+            &topics.state[i],
+            &nd::state_msg(clock, k, a.id, st, true, [0; 12]),
+            stamp,
+        )?;
         let x: [f64; 6] = st.x.into();
         let v: [f64; 6] = st.v.into();
         let child = ros_shell::names::agent_node(a.id);

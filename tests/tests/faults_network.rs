@@ -1042,7 +1042,10 @@ fn lockstep_agents_of_a_host_cut_off_longer_than_the_tick_timeout_are_held_and_r
     let world_log = run.log("world");
     drop(run);
     assert_eq!(ended.world, Some(0), "{ended:?}\n{logs}");
-    assert!(ended.agents.iter().all(|(_, c)| *c == Some(0)), "{ended:?}\n{logs}");
+    assert!(
+        ended.agents.iter().all(|(_, c)| *c == Some(0)),
+        "{ended:?}\n{logs}"
+    );
     let s = summary(&out);
     let f = &s["faults"];
     let ids = |k: &str| -> Vec<u64> {

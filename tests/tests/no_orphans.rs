@@ -155,8 +155,14 @@ fn a_killed_agent_is_held_safe_restarted_and_rejoins() {
     let restarted: Vec<(String, i32)> = err
         .lines()
         .filter_map(|l| {
-            let pid = l.strip_prefix("restarted /agent_2 ")?.split("pid ").nth(1)?;
-            Some(("/agent_2 (restarted)".to_string(), pid.split(',').next()?.parse().ok()?))
+            let pid = l
+                .strip_prefix("restarted /agent_2 ")?
+                .split("pid ")
+                .nth(1)?;
+            Some((
+                "/agent_2 (restarted)".to_string(),
+                pid.split(',').next()?.parse().ok()?,
+            ))
         })
         .collect();
     assert_eq!(restarted.len(), 1, "{err}");
