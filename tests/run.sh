@@ -5,8 +5,12 @@
 # The DDS tests run their processes in private network namespaces (`unshare -n`): run as root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --workspace --all-targets
-cargo test --release --workspace
+# With DDS Security (docs/security.md; needs libssl-dev and pkg-config), so that
+# tests/tests/security.rs runs the nodes secure. Build and test use the same feature set, so the
+# test step rebuilds nothing.
+features=(--features ros_shell/security)
+cargo build --release --workspace --all-targets "${features[@]}"
+cargo test --release --workspace "${features[@]}"
 
 if ! compgen -G "tests/python/test_*.py" >/dev/null; then
   echo "tests/run.sh: no Python tests in tests/python"

@@ -142,6 +142,10 @@ struct WorldNode {
     viz: RefCell<viz::Viz>,
     /// Who is in the loop, whose wrenches are accepted, what was rejected.
     roster: Roster,
+    /// The per-tick tool topics (`/agent_<i>/state` x N, `/agent_<i>/odom` x N, `/clock`,
+    /// `/tf`) and whether each has a reader.
+    tool_topics: Vec<String>,
+    listeners: Listeners,
     /// Wall time per phase of the tick loop (the `STATS` line).
     phases: Phases,
     /// Rejected wrenches logged so far (the log is rate-limited).
@@ -269,6 +273,30 @@ fn write(path: &std::path::Path, text: &str) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// Which of the world's per-tick tool topics some other process reads, from the DDS graph,
+/// refreshed at most once a second (reading the graph copies every endpoint of every
+/// participant).
+#[derive(Default)]
+struct Listeners {
+    heard: Vec<bool>,
+    at: Option<Instant>,
+}
+
+impl Listeners {
+    fn refresh(&mut self, sh: &Shell, topics: &[String], force: bool) {
+        if !force
+            && self
+                .at
+                .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
+            return;
+        }
+        let d = sh.discovery();
+        self.heard = topics.iter().map(|t| d.reader_count(t) > 0).collect();
+        self.at = Some(Instant::now());
+    }
+}
+
 impl From<anyhow::Error> for Abort {
     fn from(e: anyhow::Error) -> Self {
         Abort::Failed(format!("{e:#}"))
@@ -302,6 +330,12 @@ impl WorldNode {
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
         let roster = Roster::new(&ids, sh.params.f64("max_wrench"));
+        let tool_topics: Vec<String> = state_pubs
+            .iter()
+            .map(|p| p.topic.clone())
+            .chain(odom_pubs.iter().map(|p| p.topic.clone()))
+            .chain([sh.resolve(names::CLOCK), sh.resolve(names::TF)])
+            .collect();
         Ok(WorldNode {
             s,
             clock,
@@ -321,6 +355,8 @@ impl WorldNode {
             rec: None,
             viz,
             roster,
+            tool_topics,
+            listeners: Listeners::default(),
             phases: Phases::new(&["publish", "wait_u", "physics"]),
             warned_rejects: 0,
         })
@@ -583,9 +619,11 @@ impl WorldNode {
         missing
     }
 
-    fn publish_tick(&self, w: &World) -> Result<(), Abort> {
+    fn publish_tick(&mut self, w: &World) -> Result<(), Abort> {
+        self.listeners.refresh(&self.sh, &self.tool_topics, false);
         let k = w.tick();
         let stamp = self.clock.stamp(k);
+        let heard = &self.listeners.heard;
         let rec = self.rec.as_ref();
         if let Some(rec) = rec {
             rec.advance(stamp);
@@ -612,13 +650,21 @@ impl WorldNode {
             tick: k,
             states: states.clone(),
         })?;
+        // The tool topics go out only while some process reads them (a check of the DDS graph
+        // once a second): at 32 agents the 65 unread messages cost the world ~0.9 ms per tick.
+        let n = self.ids.len();
         for (i, m) in states.into_iter().enumerate() {
             if let Some(rec) = rec {
                 rec.put(&self.state_pubs[i].topic, &m, stamp);
             }
-            self.state_pubs[i].publish(m)?;
+            if heard[i] {
+                self.state_pubs[i].publish(m)?;
+            }
         }
         for (i, &id) in self.ids.iter().enumerate() {
+            if !heard[n + i] && rec.is_none() {
+                continue;
+            }
             let st = &w.states()[i];
             let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
             let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
@@ -626,15 +672,22 @@ impl WorldNode {
             if let Some(rec) = rec {
                 rec.put(&self.odom_pubs[i].topic, &m, stamp);
             }
-            self.odom_pubs[i].publish(m)?;
+            if heard[n + i] {
+                self.odom_pubs[i].publish(m)?;
+            }
         }
         if let Some(rec) = rec {
             rec.put(names::CLOCK, &Clock { clock: stamp }, stamp);
         }
-        self.clock_pub.publish(Clock { clock: stamp })?;
+        if heard[2 * n] {
+            self.clock_pub.publish(Clock { clock: stamp })?;
+        }
+        // The recorder taps /tf with a reader of this participant, which the graph check
+        // does not see: while recording /tf always goes out.
+        let tf = heard[2 * n + 1] || rec.is_some();
         self.viz
             .borrow_mut()
-            .publish(&self.sh.params, w, &self.clock, self.mode.as_str())?;
+            .publish(&self.sh.params, w, &self.clock, self.mode.as_str(), tf)?;
         Ok(())
     }
 
@@ -667,6 +720,7 @@ impl WorldNode {
     ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
+        self.listeners.refresh(&self.sh, &self.tool_topics, true);
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
         // Per agent: None = nothing yet, Some(Some(u)) valid, Some(None) unusable.
@@ -838,6 +892,7 @@ impl WorldNode {
     ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
+        self.listeners.refresh(&self.sh, &self.tool_topics, true);
         self.publish_tick(w)?;
         let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
         let mut last_new: Vec<Instant> = vec![Instant::now(); n];

@@ -104,13 +104,15 @@ impl Viz {
         })
     }
 
-    /// Publishes what is due at the world's current tick (every topic at the final state).
+    /// Publishes what is due at the world's current tick (every topic at the final state);
+    /// `/tf` only when `tf_read` (some process reads it: it goes out every tick by default).
     pub fn publish(
         &mut self,
         params: &ParamStore,
         w: &World,
         clock: &TickClock,
         mode: &str,
+        tf_read: bool,
     ) -> Result<()> {
         let t0 = Instant::now();
         if params.generation() != self.generation {
@@ -125,7 +127,7 @@ impl Viz {
         let k = w.tick();
         let due = |e: Option<u64>| e.is_some_and(|n| k.is_multiple_of(n) || w.done());
         let stamp = clock.stamp(k);
-        if due(self.every[0]) {
+        if due(self.every[0]) && tf_read {
             self.tf.publish(self.tf_message(w, stamp))?;
             self.counts[0] += 1;
         }

@@ -1,0 +1,350 @@
+//! DDS Security end to end (issue 6 part 6, docs/security.md), the nodes started by hand in a
+//! private network namespace, every one with `ROS_SECURITY_ENABLE=true` and its own enclave of
+//! a keystore made by `launch_scripts/make_keystore.sh`:
+//!
+//! * the paper scenario in lockstep converges with all six specs held, and trajectory.csv is
+//!   byte-identical to `formation simulate config/paper.yaml`;
+//! * meanwhile three intruders try to command agent 2 (`rogue wrench:2:nan`), and none gets a
+//!   wrench in: one without credentials (it cannot even read `/agent_2/state`: 0 ticks seen),
+//!   one with a keystore of its own CA (rejected at the handshake: 0 ticks), and one with a
+//!   valid certificate of another enclave, agent 1's (refused: agent 1 may not publish on
+//!   `/agent_2/wrench`). The world saw no foreign wrench writer and no duplicate controller;
+//! * a missing enclave or a bad variable is a clear error.
+//!
+//! Binaries built without the `security` feature: the tests print SKIPPED and pass, except
+//! with `CI=true`, where they fail (CI must test secure runs; tests/run.sh builds with
+//! `--features ros_shell/security`).
+
+use formation_tests::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+/// One DDS run at a time (2 cores).
+static CPU: Mutex<()> = Mutex::new(());
+
+/// The text the nodes print for `ROS_SECURITY_ENABLE=true` in a build without the feature
+/// (`ros_shell::security::NOT_BUILT_IN`).
+const NOT_BUILT_IN: &str = "this binary was built without DDS Security";
+
+fn make_keystore(agents: &str, dir: &Path) {
+    let o = run_bounded(
+        Command::new("bash")
+            .arg(workspace().join("launch_scripts/make_keystore.sh"))
+            .arg(agents)
+            .arg(dir),
+        Duration::from_secs(60),
+        "make_keystore.sh",
+    );
+    assert!(o.status.success(), "make_keystore.sh failed:\n{}", text(&o));
+}
+
+/// `world_node` on the paper scenario with the given environment (security variables), in a
+/// private network namespace; its output. It is expected to fail before it opens DDS.
+fn world_with_env(name: &str, env: &[(&str, &str)]) -> std::process::Output {
+    let dir = scratch(name);
+    let mut c = netns(&bin("world_node"));
+    c.arg("--scenario")
+        .arg(config("paper.yaml"))
+        .arg("--out")
+        .arg(dir.join("out"))
+        .env_remove("RUST_LOG")
+        .env_remove("ROS_SECURITY_ENCLAVE")
+        .env_remove("ROS_SECURITY_STRATEGY");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    run_bounded(&mut c, Duration::from_secs(60), "world_node")
+}
+
+/// Whether the binaries have DDS Security: `world_node` with security on and a keystore that
+/// does not exist either says it was built without it, or complains about the keystore.
+fn built_with_security() -> bool {
+    static BUILT: OnceLock<bool> = OnceLock::new();
+    *BUILT.get_or_init(|| {
+        let o = world_with_env(
+            "security-probe",
+            &[
+                ("ROS_SECURITY_ENABLE", "true"),
+                ("ROS_SECURITY_KEYSTORE", "/nonexistent/formation-keystore"),
+            ],
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success(),
+            "world_node ran with ROS_SECURITY_ENABLE=true and no keystore:\n{}",
+            text(&o)
+        );
+        if err.contains(NOT_BUILT_IN) {
+            return false;
+        }
+        assert!(
+            err.contains("ROS_SECURITY_KEYSTORE=/nonexistent/formation-keystore: no such folder"),
+            "unexpected error for a missing keystore:\n{}",
+            text(&o)
+        );
+        true
+    })
+}
+
+/// True (after printing SKIPPED) when the tests cannot run; panics instead under `CI=true`.
+fn skipped(test: &str) -> bool {
+    if built_with_security() {
+        return false;
+    }
+    let why = format!(
+        "the binaries in {} were built without DDS Security (build with `cargo build --release \
+         --workspace --features ros_shell/security`, as tests/run.sh does)",
+        bin_dir().display()
+    );
+    if std::env::var("CI").as_deref() == Ok("true") {
+        panic!("CI=true and {why}");
+    }
+    eprintln!("SKIPPED: {test}: {why}");
+    true
+}
+
+/// Rewrites enclave `name`'s permissions in keystore `ks` to allow every topic, signed by the
+/// keystore's own CA.
+fn grant_everything(ks: &Path, name: &str) {
+    let d = ks.join("enclaves").join(name);
+    let xml = read(&d, "permissions.xml");
+    let (i, j) = (
+        xml.find("<publish>").unwrap(),
+        xml.find("</subscribe>").unwrap() + "</subscribe>".len(),
+    );
+    let all = "<publish><topics><topic>*</topic></topics></publish>\
+               <subscribe><topics><topic>*</topic></topics></subscribe>";
+    std::fs::write(
+        d.join("permissions.xml"),
+        format!("{}{all}{}", &xml[..i], &xml[j..]),
+    )
+    .unwrap();
+    let o = run_bounded(
+        Command::new("openssl")
+            .args(["smime", "-sign", "-text", "-in"])
+            .arg(d.join("permissions.xml"))
+            .arg("-out")
+            .arg(d.join("permissions.p7s"))
+            .arg("-signer")
+            .arg(ks.join("public/ca.cert.pem"))
+            .arg("-inkey")
+            .arg(ks.join("private/ca.key.pem")),
+        Duration::from_secs(30),
+        "openssl smime",
+    );
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap_or_default()
+}
+
+fn simulate_paper() -> PathBuf {
+    let out = scratch("security-simulate");
+    let o = run_bounded(
+        Command::new(bin("formation"))
+            .arg("simulate")
+            .arg(config("paper.yaml"))
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet"),
+        Duration::from_secs(120),
+        "formation simulate",
+    );
+    assert!(
+        o.status.success(),
+        "formation simulate failed:\n{}",
+        text(&o)
+    );
+    out
+}
+
+#[test]
+fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent() {
+    if skipped("secure lockstep run") {
+        return;
+    }
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("security-run");
+    let ks = dir.join("keystore");
+    let t_ks = Instant::now();
+    make_keystore(&config("paper.yaml").display().to_string(), &ks);
+    let keystore_s = t_ks.elapsed().as_secs_f64();
+    // An intruder's keystore: a well-formed /agent_2 enclave from a CA of its own, whose
+    // permissions (signed by that CA) grant it every topic.
+    let own_ca = dir.join("intruder_keystore");
+    make_keystore("2", &own_ca);
+    grant_everything(&own_ca, "agent_2");
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let script = format!(
+        r#"K="{ks}"; K2="{k2}"; S="{sc}"; O="{out}"
+export ROS_SECURITY_ENABLE=true ROS_SECURITY_KEYSTORE="$K" ROS_SECURITY_STRATEGY=Enforce
+unset ROS_SECURITY_ENCLAVE RUST_LOG
+for id in 1 2 3 4; do "$B/agent_node" --scenario "$S" --id $id 2>"$O/agent_$id.log" & eval "A$id=\$!"; done
+"$B/world_node" --scenario "$S" --out "$O" >"$O/world.out" 2>"$O/world.log" & W=$!
+# No credentials at all.
+env -u ROS_SECURITY_ENABLE -u ROS_SECURITY_KEYSTORE "$B/rogue" wrench:2:nan 2>"$O/rogue_plain.log" & R1=$!
+# Credentials from a CA of its own.
+ROS_SECURITY_KEYSTORE="$K2" ROS_SECURITY_ENCLAVE=/agent_2 "$B/rogue" wrench:2:nan 2>"$O/rogue_own_ca.log" & R2=$!
+# A valid certificate of the scenario, agent 1's.
+ROS_SECURITY_ENCLAVE=/agent_1 "$B/rogue" wrench:2:nan 2>"$O/rogue_agent_1.log"; echo "rogue_agent_1_exit=$?"
+wait $W; echo "world_exit=$?"
+for id in 1 2 3 4; do eval "wait \$A$id"; echo "agent_${{id}}_exit=$?"; done
+kill -TERM $R1 $R2
+wait $R1; echo "rogue_plain_exit=$?"
+wait $R2; echo "rogue_own_ca_exit=$?"
+"#,
+        ks = ks.display(),
+        k2 = own_ca.display(),
+        sc = config("paper.yaml").display(),
+        out = out.display()
+    );
+    let t_run = Instant::now();
+    let o = run_bounded(
+        &mut netns_script(&script),
+        Duration::from_secs(240),
+        "secure run",
+    );
+    let run_s = t_run.elapsed().as_secs_f64();
+    let world = read(&out, "world.log");
+    let all = format!(
+        "{}\n--- world.log\n{world}\n--- agent_2.log\n{}\n--- rogue_plain.log\n{}\n--- \
+         rogue_own_ca.log\n{}\n--- rogue_agent_1.log\n{}",
+        text(&o),
+        read(&out, "agent_2.log"),
+        read(&out, "rogue_plain.log"),
+        read(&out, "rogue_own_ca.log"),
+        read(&out, "rogue_agent_1.log"),
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("world_exit=0"), "{all}");
+    for id in 1..=4 {
+        assert!(stdout.contains(&format!("agent_{id}_exit=0")), "{all}");
+    }
+
+    // Every node really ran secure.
+    assert!(
+        world.contains("/world: DDS Security on, enclave /world"),
+        "{all}"
+    );
+    for id in 1..=4 {
+        let l = read(&out, &format!("agent_{id}.log"));
+        assert!(
+            l.contains(&format!("DDS Security on, enclave /agent_{id}")),
+            "agent {id}:\n{l}"
+        );
+    }
+
+    // The run: converged, and bit for bit the in-process simulator.
+    let s = summary(&out);
+    assert_eq!(s["clock"], "lockstep");
+    assert_eq!(s["ticks"], 3000);
+    assert_converged(&s, 1e-3);
+    let sim = simulate_paper();
+    let (a, b) = (read(&out, "trajectory.csv"), read(&sim, "trajectory.csv"));
+    assert!(!a.is_empty());
+    assert!(a == b, "trajectory.csv differs from formation simulate");
+
+    // No intruder got a wrench in.
+    let f = &s["faults"];
+    assert!(f["rejected_wrenches"].is_object(), "{f}");
+    assert_eq!(
+        f["rejected_wrenches"]["foreign_writer"]
+            .as_u64()
+            .unwrap_or(0),
+        0,
+        "{f}"
+    );
+    assert!(
+        f["duplicate_controllers"].as_array().unwrap().is_empty(),
+        "{f}"
+    );
+    assert!(!world.contains("two processes claim"), "{all}");
+    // Without credentials: not even the states could be read.
+    let plain = read(&out, "rogue_plain.log");
+    assert!(stdout.contains("rogue_plain_exit=0"), "{all}");
+    assert!(plain.contains("rogue: attacked 0 ticks"), "{all}");
+    // With a certificate of another CA: rejected at the handshake, nothing read either.
+    let own = read(&out, "rogue_own_ca.log");
+    assert!(stdout.contains("rogue_own_ca_exit=0"), "{all}");
+    assert!(own.contains("rogue: attacked 0 ticks"), "{all}");
+    // With agent 1's valid certificate: agent 1 may not publish on /agent_2/wrench.
+    let a1 = read(&out, "rogue_agent_1.log");
+    assert!(!stdout.contains("rogue_agent_1_exit=0"), "{all}");
+    assert!(
+        a1.contains("not allowed by security")
+            && a1.contains("Not allowed to create the topic rt/agent_2/wrench"),
+        "{all}"
+    );
+    assert!(!a1.contains("rogue: attacked"), "{all}");
+
+    // The harmless key-exchange errors of RustDDS are filtered from the default log.
+    assert!(!world.contains("ring crypto library"), "{world}");
+
+    let startup = world
+        .lines()
+        .find(|l| l.contains("every agent is READY and discovered after"))
+        .unwrap_or("(no start-up line)");
+    eprintln!(
+        "MEASURED: keystore (5 enclaves) {keystore_s:.2} s; secure run wall {run_s:.1} s \
+         (summary wall_s {}); start-up: {}",
+        s["wall_s"],
+        startup.trim()
+    );
+}
+
+#[test]
+fn a_missing_enclave_or_a_bad_variable_is_a_clear_error() {
+    if skipped("security configuration errors") {
+        return;
+    }
+    let dir = scratch("security-errors");
+    let ks = dir.join("keystore");
+    make_keystore("1,2", &ks);
+    let ks = ks.display().to_string();
+    let base = [
+        ("ROS_SECURITY_ENABLE", "true"),
+        ("ROS_SECURITY_KEYSTORE", ks.as_str()),
+    ];
+    let err = |name: &str, extra: &[(&str, &str)]| {
+        let env: Vec<(&str, &str)> = base.iter().chain(extra).copied().collect();
+        let o = world_with_env(name, &env);
+        assert!(!o.status.success(), "{}", text(&o));
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    // An enclave the keystore does not have: named, with the ones it has.
+    let e = err(
+        "security-err-enclave",
+        &[("ROS_SECURITY_ENCLAVE", "/agent_9")],
+    );
+    assert!(
+        e.contains("enclave /agent_9 (from ROS_SECURITY_ENCLAVE)"),
+        "{e}"
+    );
+    assert!(
+        e.contains("enclaves in this keystore: /agent_1, /agent_2, /world"),
+        "{e}"
+    );
+    // A missing file of the node's own enclave.
+    std::fs::remove_file(Path::new(&ks).join("enclaves/world/permissions.p7s")).unwrap();
+    let e = err("security-err-file", &[]);
+    assert!(e.contains("enclave /world (from the node's name"), "{e}");
+    assert!(e.contains("missing permissions.p7s"), "{e}");
+    // Values that are not valid.
+    let e = err(
+        "security-err-strategy",
+        &[("ROS_SECURITY_STRATEGY", "enforce")],
+    );
+    assert!(
+        e.contains("ROS_SECURITY_STRATEGY=\"enforce\" is not valid"),
+        "{e}"
+    );
+    let e = err("security-err-enable", &[("ROS_SECURITY_ENABLE", "yes")]);
+    assert!(
+        e.contains("ROS_SECURITY_ENABLE=\"yes\" is not valid"),
+        "{e}"
+    );
+}
