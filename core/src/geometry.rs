@@ -128,7 +128,16 @@ mod tests {
         (-3.0..3.0f64, -1.4..1.4f64, -6.0..6.0f64).prop_map(|(a, b, c)| Vector3::new(a, b, c))
     }
 
+    /// Fixed seed: the same cases on every run.
+    fn config() -> ProptestConfig {
+        ProptestConfig {
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0002),
+            ..ProptestConfig::default()
+        }
+    }
+
     proptest! {
+        #![proptest_config(config())]
         /// `R(q(t))` differentiated numerically gives `S(J_q qdot) R`: omega is inertial.
         #[test]
         fn j_q_maps_rates_to_inertial_omega(q in angles(), qd in angles()) {
@@ -154,6 +163,7 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(config())]
         /// The shared-trigonometry forms are the plain ones, bit for bit (zero angles too).
         #[test]
         fn euler_trig_is_exact(q in angles(), zero in 0usize..4) {

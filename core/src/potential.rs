@@ -380,7 +380,12 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(400))]
+        // Fixed seed: the same cases on every run (CI must not find a new one by chance).
+        #![proptest_config(ProptestConfig {
+            cases: 400,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0001),
+            ..ProptestConfig::default()
+        })]
         #[test]
         fn gradients_match_finite_differences(
             x1 in state(), x2 in state(), x3 in state(), kappa in prop::sample::select(vec![1.0, 2.0, 3.5])

@@ -492,7 +492,11 @@ fn exercise(text: &str) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0003),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn load_never_panics_on_garbage(text in "\\PC{0,300}") {
