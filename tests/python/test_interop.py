@@ -134,9 +134,9 @@ class Run:
         return next(a for a in self.scenario["agents"] if a["id"] == i)
 
 
-def _probe(mode, tmp):
-    out = tmp / f"run-{mode}"
-    result = tmp / f"probe-{mode}.json"
+def _probe(mode, tmp, attempt=1):
+    out = tmp / f"run-{mode}-{attempt}"
+    result = tmp / f"probe-{mode}-{attempt}.json"
     cmd = ["unshare", "-n", "sh", "-c", NETNS, sys.executable, str(PROBE),
            "--repo", str(REPO), "--mode", mode, "--out", str(out), "--result", str(result)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
@@ -146,6 +146,15 @@ def _probe(mode, tmp):
     assert p.returncode == 0 and result.exists(), f"the {mode} probe failed ({p.returncode}){detail}"
     data = json.loads(result.read_text())
     assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
+    heard_nothing = data["graph"] is None and not any(data["odom"].values()) \
+        and not any(data["wrench"].values())
+    if heard_nothing and attempt == 1:
+        # Seen once in a full-suite run (docs/ros2.md, 'Known issue'): the rclpy participant
+        # (Fast DDS) and the run's RustDDS participants never discovered each other at all.
+        # The run itself was fine. One more run; every assertion applies to it in full.
+        print(f"WARNING: {mode} probe: Fast DDS discovered none of the run's participants; "
+              "running the probe once more")
+        return _probe(mode, tmp, attempt=2)
     print(f"{mode}: " + "; ".join(data["logs"][-1:]))
     return Run(mode, out, data)
 
