@@ -106,16 +106,26 @@ fn lockstep_paper_reproduces_the_in_process_simulator_bit_for_bit() {
     // The summaries agree on everything but how the run was made; the distributed run also
     // reports its faults: none.
     let (mut a, mut b) = (summary(&dist), summary(&sim));
-    let f = a.as_object_mut().unwrap().remove("faults").expect("a faults section");
+    let f = a
+        .as_object_mut()
+        .unwrap()
+        .remove("faults")
+        .expect("a faults section");
     assert!(f["lost"].as_array().unwrap().is_empty(), "{f}");
-    assert!(f["duplicate_controllers"].as_array().unwrap().is_empty(), "{f}");
+    assert!(
+        f["duplicate_controllers"].as_array().unwrap().is_empty(),
+        "{f}"
+    );
     for (kind, n) in f["rejected_wrenches"].as_object().unwrap() {
         assert_eq!(n, 0, "rejected {kind}: {f}");
     }
     for c in f["fail_safe_ticks"].as_array().unwrap() {
         assert_eq!(c["ticks"], 0, "{f}");
     }
-    assert!(b.get("faults").is_none(), "in-process runs have no faults section");
+    assert!(
+        b.get("faults").is_none(),
+        "in-process runs have no faults section"
+    );
     for s in [&mut a, &mut b] {
         let o = s.as_object_mut().unwrap();
         for k in ["mode", "wall_s", "processes"] {
