@@ -374,7 +374,10 @@ def main():
          "--domain", str(a.domain), "--quiet",
          # tick 0 waits 1.5 s after the handshake, so that this node has discovered the run
          # before it starts (a lockstep run is over in about 3 s)
-         "--param", f"world:start_delay:={a.start_delay}"],
+         "--param", f"world:start_delay:={a.start_delay}",
+         # rclpy takes a few hundred messages a second per subscription with a keep-last-10
+         # queue; an unthrottled lockstep run (~1300 ticks/s) overwrites the first ticks.
+         "--param", "world:max_rate:=400"],
         stdout=err, stderr=subprocess.STDOUT)
     log(f"started {a.mode} run, pid {launcher.pid}")
     result = {"mode": a.mode, "graph": None, "graph_complete_after_s": None, "params": None}

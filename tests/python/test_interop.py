@@ -92,7 +92,8 @@ PARAM_SERVICES = {
 }
 WORLD_PARAMS = {
     "agents", "clock", "control_period", "control_rate", "diagnostics_rate", "domain_id",
-    "gravity", "kappa", "markers_rate", "max_u_age", "physics_step", "scenario",
+    "gravity", "kappa", "markers_rate", "max_rate", "max_u_age", "max_wrench", "physics_step",
+    "scenario",
     "scenario_name", "start_delay", "startup_timeout", "t_final", "tf_rate", "tick_timeout",
     "tolerance",
     "use_sim_time", "workspace_radius",
@@ -255,12 +256,6 @@ def test_every_node_offers_the_six_parameter_services(rt):
             assert srv.get(f"{n}/{leaf}") == [ty], f"{n}/{leaf}: {srv.get(f'{n}/{leaf}')}"
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known flake (docs/ros2.md, 'Known issue'): Fast DDS's graph cache sometimes misses "
-    "endpoints of the RustDDS participants within the probe window; seen once each in two "
-    "full-suite runs on the shared 2-core machine",
-)
 def test_publishers_and_subscribers_by_node(rt):
     by = rt.p["graph"]["by_node"]
     wp = {t for t, _ in by["/world"]["publishers"]}
@@ -497,12 +492,6 @@ def test_diagnostics_carry_the_six_spec_margins_live(run):
 # ------------------------------------------------------------------------- parameters
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known flake (docs/ros2.md, 'Known issue'): Fast DDS's graph cache sometimes misses "
-    "endpoints of the RustDDS participants within the probe window; seen once each in two "
-    "full-suite runs on the shared 2-core machine",
-)
 def test_parameter_client_lists_every_node(rt):
     p = rt.p["params"]
     assert "error" not in p, p

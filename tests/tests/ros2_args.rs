@@ -97,10 +97,11 @@ fn launcher_params_reach_the_nodes_and_take_effect() {
         world.contains("/world: parameter markers_rate = 2.0 (-p)"),
         "{world}"
     );
-    // 30 s of simulation time at 2 Hz: ticks 0, 50, ..., 3000. (/tf goes out only while
-    // some process reads it: nobody here.)
+    // 30 s of simulation time at 2 Hz: ticks 0, 50, ..., 3000. (/tf, every tick by default,
+    // goes out for the first second of wall time and then only while some process reads it:
+    // its count depends on the machine's speed.)
     assert!(
-        world.contains("0 /tf, 61 /world/markers, 301 /diagnostics"),
+        world.contains(" /tf, 61 /world/markers, 301 /diagnostics"),
         "{world}"
     );
     let agent = std::fs::read_to_string(out.join("logs/agent_2.log")).unwrap();

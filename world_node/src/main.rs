@@ -275,7 +275,9 @@ fn write(path: &std::path::Path, text: &str) -> Result<()> {
 
 /// Which of the world's per-tick tool topics some other process reads, from the DDS graph,
 /// refreshed at most once a second (reading the graph copies every endpoint of every
-/// participant).
+/// participant). For the first second of the run every topic goes out: a tool whose readers the
+/// world has not discovered yet still gets the first ticks, from the writers' history, once
+/// matched (RustDDS serves a late reliable reader what its keep-last history holds).
 #[derive(Default)]
 struct Listeners {
     heard: Vec<bool>,
@@ -283,11 +285,19 @@ struct Listeners {
 }
 
 impl Listeners {
-    fn refresh(&mut self, sh: &Shell, topics: &[String], force: bool) {
-        if !force
-            && self
-                .at
-                .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+    /// Every topic counts as read until the first refresh, a second from now.
+    fn start(&mut self, topics: usize) {
+        self.heard = vec![true; topics];
+        self.at = Some(Instant::now());
+    }
+
+    fn refresh(&mut self, sh: &Shell, topics: &[String]) {
+        if self.heard.len() != topics.len() {
+            self.start(topics.len());
+        }
+        if self
+            .at
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
         {
             return;
         }
@@ -620,7 +630,7 @@ impl WorldNode {
     }
 
     fn publish_tick(&mut self, w: &World) -> Result<(), Abort> {
-        self.listeners.refresh(&self.sh, &self.tool_topics, false);
+        self.listeners.refresh(&self.sh, &self.tool_topics);
         let k = w.tick();
         let stamp = self.clock.stamp(k);
         let heard = &self.listeners.heard;
@@ -720,15 +730,24 @@ impl WorldNode {
     ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
-        self.listeners.refresh(&self.sh, &self.tool_topics, true);
+        self.listeners.start(self.tool_topics.len());
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
         // Per agent: None = nothing yet, Some(Some(u)) valid, Some(None) unusable.
         let mut u: Vec<Option<Option<Vector6<f64>>>> = vec![None; n];
         let mut revived = vec![false; n];
         let mut last_scan = Instant::now();
+        let max_rate = self.sh.params.f64("max_rate");
         loop {
             let k = w.tick();
+            if max_rate > 0.0 {
+                // `max_rate`: hold tick k until k / max_rate seconds after tick 0.
+                let due = t0 + Duration::from_secs_f64(k as f64 / max_rate);
+                while Instant::now() < due {
+                    self.check_stop()?;
+                    self.sh.wait_until(due)?;
+                }
+            }
             let mut lap = Instant::now();
             self.publish_tick(w)?;
             self.phases.lap(0, &mut lap);
@@ -892,7 +911,7 @@ impl WorldNode {
     ) -> Result<(), Abort> {
         let n = self.ids.len();
         self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
-        self.listeners.refresh(&self.sh, &self.tool_topics, true);
+        self.listeners.start(self.tool_topics.len());
         self.publish_tick(w)?;
         let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
         let mut last_new: Vec<Instant> = vec![Instant::now(); n];

@@ -74,6 +74,16 @@ pub fn world_params(args: &Args, s: &Scenario, domain: u16, ros: &RosArgs) -> Re
     );
     p.declare(
         Param::startup(
+            "max_rate",
+            Value::Double(0.0),
+            "Lockstep: at most this many ticks per second of wall time (0: as fast as the \
+             processes go), so that slow tools attached to a run (an rclpy subscriber with a \
+             keep-last-10 queue) see every tick",
+        )
+        .range(0.0, 1e9),
+    );
+    p.declare(
+        Param::startup(
             "max_wrench",
             Value::Double(crate::roster::DEFAULT_MAX_WRENCH),
             "Actuator bound [N, N m]: a u_i with any force or torque component above it in \
