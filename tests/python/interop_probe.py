@@ -375,9 +375,11 @@ def main():
          # tick 0 waits 1.5 s after the handshake, so that this node has discovered the run
          # before it starts (a lockstep run is over in about 3 s)
          "--param", f"world:start_delay:={a.start_delay}",
-         # rclpy takes a few hundred messages a second per subscription with a keep-last-10
-         # queue; an unthrottled lockstep run (~1300 ticks/s) overwrites the first ticks.
-         "--param", "world:max_rate:=400"],
+         # rclpy, busy with its graph queries when a run starts, drops samples from its
+         # keep-last-10 queues: an unthrottled lockstep run (~1300 ticks/s) overwrote the first
+         # ticks (and at 400 ticks/s still did, in 2 of 5 CI runs); at the realtime rate it
+         # keeps up
+         "--param", "world:max_rate:=100"],
         stdout=err, stderr=subprocess.STDOUT)
     log(f"started {a.mode} run, pid {launcher.pid}")
     result = {"mode": a.mode, "graph": None, "graph_complete_after_s": None, "params": None}

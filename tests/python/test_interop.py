@@ -281,8 +281,9 @@ def test_odom_received_with_rclpy_default_qos_matches_trajectory(run):
         got = run.p["odom"][str(i)]
         ticks = {m[0] // run.period_ns for m in got}
         frac = len(ticks) / (run.ticks + 1)
-        # realtime: nearly every tick; lockstep is 10x faster than this Python subscriber, whose
-        # keep-last-10 queue then drops some (it never slows the run: see the lockstep check).
+        # realtime: nearly every tick; lockstep (held to 100 ticks/s by the probe's max_rate) may
+        # still lose some in this Python subscriber's keep-last-10 queue (it never slows the run:
+        # see the lockstep check).
         assert frac > (0.8 if run.mode == "realtime" else 0.1), f"agent {i}: {frac:.2f}"
         assert run.ticks in ticks, f"agent {i}: the final state (tick {run.ticks}) never arrived"
         assert 0 in ticks, f"agent {i}: the initial state (tick 0) never arrived"
