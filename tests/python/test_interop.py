@@ -135,6 +135,19 @@ class Run:
         return next(a for a in self.scenario["agents"] if a["id"] == i)
 
 
+def _discovery_failure(data):
+    """Why the probe's rclpy node evidently did not discover the whole run, or None."""
+    if data["mode"] == "realtime" and data["graph_complete_after_s"] is None:
+        return "the graph never showed every node and topic"
+    for kind in ("odom", "wrench"):
+        empty = [i for i, v in data[kind].items() if not v]
+        if empty:
+            return f"no {kind} at all from agents {empty}"
+    if not data["clock"] or data["clock"][0][0] != 0:
+        return "the first /clock never arrived"
+    return None
+
+
 def _probe(mode, tmp, attempt=1):
     out = tmp / f"run-{mode}-{attempt}"
     result = tmp / f"probe-{mode}-{attempt}.json"
@@ -147,15 +160,14 @@ def _probe(mode, tmp, attempt=1):
     assert p.returncode == 0 and result.exists(), f"the {mode} probe failed ({p.returncode}){detail}"
     data = json.loads(result.read_text())
     assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
-    heard_nothing = data["graph"] is None and not any(data["odom"].values()) \
-        and not any(data["wrench"].values())
-    if heard_nothing and attempt == 1:
-        # Seen once in a full-suite run (docs/ros2.md, 'Known issue'): the rclpy participant
-        # (Fast DDS) and the run's RustDDS participants never discovered each other at all.
-        # The run itself was fine. One more run; every assertion applies to it in full.
-        print(f"WARNING: {mode} probe: Fast DDS discovered none of the run's participants; "
-              "running the probe once more")
-        return _probe(mode, tmp, attempt=2)
+    why = _discovery_failure(data)
+    if why and attempt < 3:
+        # docs/ros2.md, 'Known issue': Fast DDS (rclpy) now and then misses some of the run's
+        # RustDDS endpoints for the whole run, while the run itself is fine (about one probe run
+        # in three on this machine in December 2026). Up to two more runs; every assertion
+        # applies to the last one.
+        print(f"WARNING: {mode} probe, attempt {attempt}: {why}; running the probe again")
+        return _probe(mode, tmp, attempt=attempt + 1)
     print(f"{mode}: " + "; ".join(data["logs"][-1:]))
     return Run(mode, out, data)
 
