@@ -14,7 +14,7 @@
 
 use anyhow::Result;
 use clap::Parser;
-use formation_core::control::{self, GradientTerm};
+use formation_core::control::{self, GradientTerm, Observation};
 use formation_core::{AgentId, Scenario};
 use formation_msgs::formation_msgs::{
     AgentState as StateMsg, AgentStates, GradientTerms, NodeStatus,
@@ -27,7 +27,7 @@ use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
 use ros_shell::stats::Phases;
-use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
+use ros_shell::{hex, qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -480,11 +480,15 @@ impl AgentNode {
 
     /// This agent's terms for a full set of states (`states` in `s.agents` order). A state
     /// with a non-finite number, or a potential that is undefined, gives the fail-safe wrench.
-    fn compute_terms(&mut self, tick: u64, states: &[StateMsg]) -> (Vec<GradientTerm>, bool) {
+    fn compute_terms(
+        &mut self,
+        tick: u64,
+        states: &[StateMsg],
+        obs: &[Observation],
+    ) -> (Vec<GradientTerm>, bool) {
         let err = if inbox::all_finite(states) {
-            let obs: Vec<_> = states.iter().map(nd::observation_of).collect();
             let own = nd::state_of(&states[self.idx]);
-            let (terms, err) = control::agent_terms(&self.s, self.me, &own.x, &obs);
+            let (terms, err) = control::agent_terms(&self.s, self.me, &own.x, obs);
             match err {
                 None => return (terms, false),
                 Some(e) => format!("potential undefined ({e})"),
@@ -517,7 +521,12 @@ impl AgentNode {
     /// Publishes my terms of tick k: to each agent of my audience (the ones I sense) its own
     /// on its `incoming_terms`, even when it is empty (so it knows it has my answer), and all
     /// of them on my `gradient_terms` for tools (`--inject-fault nan-terms@k` corrupts them).
-    fn publish_terms(&self, k: u64, own: &[GradientTerm], st: &[StateMsg]) -> Result<(), Abort> {
+    fn publish_terms(
+        &self,
+        k: u64,
+        own: &[GradientTerm],
+        obs: &[Observation],
+    ) -> Result<(), Abort> {
         if self.faults.contains(&Fault::Kill(k)) {
             warn!(
                 "{}: tick {k}: --inject-fault kill: SIGKILL to myself",
@@ -532,8 +541,7 @@ impl AgentNode {
         if corrupt {
             warn!("{}: tick {k}: injecting NaN gradient terms", self.name);
         }
-        let obs: Vec<_> = st.iter().map(nd::observation_of).collect();
-        for t in nd::audience(&self.s, self.idx, &obs) {
+        for t in nd::audience(&self.s, self.idx, obs) {
             let target = self.ids[t];
             let mine: Vec<GradientTerm> =
                 own.iter().filter(|x| x.target == target).copied().collect();
@@ -555,9 +563,8 @@ impl AgentNode {
 
     /// The agents (ids) whose terms addressed to me belong to tick k's sum: those that sense
     /// me and that the world lists active.
-    fn senders(&self, st: &[StateMsg]) -> Vec<AgentId> {
-        let obs: Vec<_> = st.iter().map(nd::observation_of).collect();
-        nd::senders_to(&self.s, self.idx, &obs)
+    fn senders(&self, st: &[StateMsg], obs: &[Observation]) -> Vec<AgentId> {
+        nd::senders_to(&self.s, self.idx, obs)
             .into_iter()
             .filter(|&j| st[j].active)
             .map(|j| self.ids[j])
@@ -756,9 +763,11 @@ impl AgentNode {
                             phase_start = Instant::now();
                             continue;
                         }
-                        let (own, failed) = self.compute_terms(k, &st);
-                        self.publish_terms(k, &own, &st)?;
-                        let senders = self.senders(&st);
+                        // One set of observations for the terms, the audience and the senders.
+                        let obs: Vec<Observation> = st.iter().map(nd::observation_of).collect();
+                        let (own, failed) = self.compute_terms(k, &st, &obs);
+                        self.publish_terms(k, &own, &obs)?;
+                        let senders = self.senders(&st, &obs);
                         self.phases.lap(1, &mut lap);
                         phase = Phase::Terms {
                             own,
@@ -954,9 +963,11 @@ impl AgentNode {
                         self.send_realtime_u(old, &other_terms, max_terms_age, &mut stale_terms)?;
                     }
                     if self.may_answer(&st[self.idx], tick_timeout)? {
-                        let (own, failed) = self.compute_terms(k, &st);
-                        self.publish_terms(k, &own, &st)?;
-                        let senders = self.senders(&st);
+                        // One set of observations for the terms, the audience and the senders.
+                        let obs: Vec<Observation> = st.iter().map(nd::observation_of).collect();
+                        let (own, failed) = self.compute_terms(k, &st, &obs);
+                        self.publish_terms(k, &own, &obs)?;
+                        let senders = self.senders(&st, &obs);
                         last_senders.clone_from(&senders);
                         pending = Some(Pending {
                             tick: k,
@@ -1039,11 +1050,6 @@ impl AgentNode {
         let u = self.compute_u(&p.states[self.idx], all, p.failed);
         self.publish_u(k, &u)
     }
-}
-
-/// Hex form of a GUID prefix.
-fn hex(p: &GuidPrefix) -> String {
-    p.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Realtime: a tick whose terms were published and whose u is still owed.

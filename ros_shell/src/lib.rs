@@ -336,6 +336,11 @@ fn retry_when_busy<T, E: std::fmt::Debug>(
 /// A DDS participant (one process) by its GUID prefix.
 pub type GuidPrefix = [u8; 12];
 
+/// Hex form of a GUID prefix, as logs and summary.json print a process.
+pub fn hex(p: &GuidPrefix) -> String {
+    p.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The participant part of an endpoint GUID.
 pub fn prefix_of(guid: &GUID) -> GuidPrefix {
     let mut p = [0u8; 12];

@@ -93,10 +93,7 @@ pub struct Roster {
     faults: Faults,
 }
 
-/// Hex form of a GUID prefix.
-pub fn hex(p: &GuidPrefix) -> String {
-    p.iter().map(|b| format!("{b:02x}")).collect()
-}
+pub use ros_shell::hex;
 
 impl Roster {
     /// Every agent active, no controller known yet.
