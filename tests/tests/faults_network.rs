@@ -1030,12 +1030,25 @@ fn lockstep_agents_of_a_host_cut_off_longer_than_the_tick_timeout_are_held_and_r
     let scenario = paper_with_t_final(&dir, 60.0);
     let lan = three_host_lan();
     let out = scratch("faults-lan-lockstep-lost");
-    let mut run = start_on_lan(&lan, &scenario, &out, &["--tick-timeout", "1"]);
+    // With 3-4 lost the world steps agents 1-2 alone, ~2600 ticks/s here: held to 500
+    // ticks/s, the run is still going when the cable comes back, whatever the machine.
+    let h = &lan.hosts;
+    let mut run = Run::start_with(
+        &h[0],
+        &[(&h[1], 1), (&h[1], 2), (&h[2], 3), (&h[2], 4)],
+        &scenario,
+        &out,
+        &["--tick-timeout", "1"],
+        &["--ros-args".into(), "-p".into(), "max_rate:=500".into()],
+    );
     run.wait_progress(300, Duration::from_secs(60));
     lan.set_link(2, false);
     // Agents 1-2 go on without the terms of 3-4 after 1 s; the world counts 3-4 lost after
-    // 2 s and steps on with their bodies on the fail-safe wrench.
-    std::thread::sleep(Duration::from_millis(3000));
+    // 2 s and steps on with their bodies on the fail-safe wrench. The cut can fall between
+    // the u of agent 3 and that of agent 4 for one tick: then 4 is lost at the end of that
+    // tick's 2 s and 3 only at the end of the next tick's, 4 s after the cut at most. The
+    // cut lasts 5 s so that both are lost whatever tick it falls in.
+    std::thread::sleep(Duration::from_millis(5000));
     lan.set_link(2, true);
     let ended = run.wait(Duration::from_secs(90));
     let logs = run.logs();
@@ -1070,7 +1083,7 @@ fn lockstep_agents_of_a_host_cut_off_longer_than_the_tick_timeout_are_held_and_r
         .map(|c| c["ticks"].as_u64().unwrap())
         .collect();
     eprintln!(
-        "lockstep, host of agents 3-4 cut off for 3 s (tick timeout 1 s): lost and rejoined; \
+        "lockstep, host of agents 3-4 cut off for 5 s (tick timeout 1 s): lost and rejoined; \
          fail-safe ticks per agent {held:?}; converged, all six specs held"
     );
 }

@@ -3,7 +3,8 @@
 //!
 //! The world accepts a wrench for agent i only from one process, the *controller* of i: the
 //! one participant that wrote `/agent_i/wrench` at the start, or, while i is lost, the first
-//! process that sends a valid u_i for the current tick (a restarted agent). Samples from any
+//! process that sends a valid u_i for a recent tick (a restarted agent, or the old one back
+//! on the wire: at most [`REVIVE_WINDOW`] ticks behind). Samples from any
 //! other process (a duplicate agent with the same id, a rogue publisher, another run on the same
 //! domain) are dropped and counted, as are non-finite values, values above the actuator bound
 //! (`max_wrench`), stale and future ticks and stamps that are not a tick time. A rejected wrench
@@ -23,6 +24,14 @@ use std::ops::RangeInclusive;
 /// Default actuator bound [N, N m]: two orders of magnitude above the paper scenario's peak
 /// |u| (8.5e3 N in its first second), so it only catches corrupt numbers.
 pub const DEFAULT_MAX_WRENCH: f64 = 1e6;
+
+/// How far behind the world's tick a late u of a lost agent may be and still bring it back
+/// [ticks]. A process cut off for seconds comes back with a backlog of states (reliable DDS
+/// delivers every one, in order) and answers old ticks first; were it back in the loop on the
+/// first of those answers, the world would wait for the current tick while it is still working
+/// through the backlog, and count it lost again. Within this window its backlog is a few
+/// samples, drained well inside the world's deadline.
+pub const REVIVE_WINDOW: u64 = 50;
 
 /// Why a wrench sample was dropped (the keys of `faults.rejected_wrenches`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -181,6 +190,10 @@ impl Roster {
             }
             if tick > *want.end() {
                 return Offer::Dropped(Reject::FutureTick);
+            }
+            if tick + REVIVE_WINDOW < now {
+                // Still catching up on a backlog: not back yet.
+                return Offer::Dropped(Reject::StaleTick);
             }
             // The process it replaces is not a duplicate (a killed one lingers in the graph).
             if let Some(old) = slot.controller.replace(writer) {
@@ -388,6 +401,29 @@ mod tests {
         assert_eq!(
             r.offer(0, A, Some(0), 0..=0, u(1.0), 0),
             Offer::Dropped(Reject::ForeignWriter)
+        );
+    }
+
+    #[test]
+    fn a_lost_agent_answering_from_far_behind_is_not_back_until_it_has_caught_up() {
+        let mut r = Roster::new(&[1], 1e3);
+        r.pin(0, A);
+        assert!(r.lose(0, 10, 0.1, "no u".into()));
+        let now = 10 + 2 * REVIVE_WINDOW;
+        // the old process back on the wire, answering its backlog of states in order
+        assert_eq!(
+            r.offer(0, A, Some(now - REVIVE_WINDOW - 1), now..=now, u(1.0), now),
+            Offer::Dropped(Reject::StaleTick)
+        );
+        assert!(!r.is_active(0));
+        assert_eq!(
+            r.offer(0, A, Some(now - REVIVE_WINDOW), now..=now, u(1.0), now),
+            Offer::Revive
+        );
+        // realtime: the window counts from the world's tick, not from the newest u it holds
+        assert_eq!(
+            r.offer(0, A, Some(now - REVIVE_WINDOW - 1), 10..=now, u(1.0), now),
+            Offer::Dropped(Reject::StaleTick)
         );
     }
 
