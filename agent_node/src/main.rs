@@ -188,6 +188,10 @@ struct AgentNode {
     overdue: std::collections::BTreeSet<AgentId>,
     /// Wall time per phase of the tick loop (the `STATS` line).
     phases: Phases,
+    /// Terms messages sent again because their tick did not advance (lockstep).
+    terms_resent: u64,
+    /// Running mean of a lockstep cycle: my terms sent -> the next tick's states [s].
+    cycle_s: f64,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -231,8 +235,8 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     match result {
         Ok(End::Done) => {
             info!(
-                "{}: done after tick {}; fail-safe wrench on {} ticks",
-                node.name, node.last_tick, node.fail_safe_ticks
+                "{}: done after tick {}; fail-safe wrench on {} ticks; {} terms messages sent again",
+                node.name, node.last_tick, node.fail_safe_ticks, node.terms_resent
             );
             node.publish_status(NodeStatus::DONE, node.last_tick, "done");
             node.linger();
@@ -270,6 +274,23 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     }
 }
 
+/// The shortest wait before a lockstep agent sends its terms of a tick again.
+const RESEND_MIN: Duration = Duration::from_millis(10);
+
+/// My terms of the lockstep tick in progress, sent again while that tick does not advance:
+/// `incoming_terms` is best-effort ([`qos::terms`]), and a lost sample would otherwise hold
+/// the tick until `--tick-timeout`. A receiver that already has them drops the copy.
+struct Outstanding {
+    tick: u64,
+    /// (index of the target in `s.agents`, the message).
+    msgs: Vec<(usize, GradientTerms)>,
+    first_sent: Instant,
+    sent_at: Instant,
+}
+
+/// The terms samples of one lockstep tick: source -> every (writer, message) that came.
+type Received = HashMap<AgentId, Vec<(GuidPrefix, GradientTerms)>>;
+
 /// Lockstep phases of one tick.
 enum Phase {
     /// Waiting for the states of the tick.
@@ -306,10 +327,10 @@ impl AgentNode {
             to_pubs.push(if id == me {
                 None
             } else {
-                Some(sh.publisher(&agent_topic(id, names::INCOMING_TERMS), qos::control())?)
+                Some(sh.publisher(&agent_topic(id, names::INCOMING_TERMS), qos::terms())?)
             });
         }
-        let incoming = sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::control())?;
+        let incoming = sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::terms())?;
         let others: Vec<AgentId> = ids.iter().copied().filter(|&id| id != me).collect();
         let world_status = sh.subscription(names::WORLD_STATUS, qos::control())?;
         Ok(AgentNode {
@@ -336,6 +357,8 @@ impl AgentNode {
             not_controller_since: None,
             overdue: Default::default(),
             phases: Phases::new(&["wait_states", "terms", "wait_terms", "u"]),
+            terms_resent: 0,
+            cycle_s: 0.0,
         })
     }
 
@@ -521,12 +544,13 @@ impl AgentNode {
     /// Publishes my terms of tick k: to each agent of my audience (the ones I sense) its own
     /// on its `incoming_terms`, even when it is empty (so it knows it has my answer), and all
     /// of them on my `gradient_terms` for tools (`--inject-fault nan-terms@k` corrupts them).
+    /// Returns what went to each target, to send again if needed.
     fn publish_terms(
         &self,
         k: u64,
         own: &[GradientTerm],
         obs: &[Observation],
-    ) -> Result<(), Abort> {
+    ) -> Result<Vec<(usize, GradientTerms)>, Abort> {
         if self.faults.contains(&Fault::Kill(k)) {
             warn!(
                 "{}: tick {k}: --inject-fault kill: SIGKILL to myself",
@@ -541,6 +565,7 @@ impl AgentNode {
         if corrupt {
             warn!("{}: tick {k}: injecting NaN gradient terms", self.name);
         }
+        let mut sent = Vec::new();
         for t in nd::audience(&self.s, self.idx, obs) {
             let target = self.ids[t];
             let mine: Vec<GradientTerm> =
@@ -553,12 +578,36 @@ impl AgentNode {
                 });
             }
             if let Some(p) = &self.to_pubs[t] {
-                p.publish(m)?;
+                p.publish(m.clone())?;
+                sent.push((t, m));
             }
         }
         self.terms_pub
             .publish(nd::terms_msg(&self.clock, k, self.me, own))?;
-        Ok(())
+        Ok(sent)
+    }
+
+    /// How long my terms of a lockstep tick may go unanswered (the tick does not advance)
+    /// before I send them again: four mean cycles, at least [`RESEND_MIN`], so that a busy
+    /// machine's ordinary waits do not double the traffic.
+    fn resend_after(&self) -> Duration {
+        RESEND_MIN.max(Duration::from_secs_f64(4.0 * self.cycle_s))
+    }
+
+    /// Sends my terms of the tick in progress again once [`Self::resend_after`] has passed
+    /// since the last send. Returns how long until the next resend is due.
+    fn resend_due(&mut self, o: &mut Outstanding) -> Result<Duration, Abort> {
+        let after = self.resend_after();
+        if o.sent_at.elapsed() >= after {
+            for (t, m) in &o.msgs {
+                if let Some(p) = &self.to_pubs[*t] {
+                    p.publish(m.clone())?;
+                }
+            }
+            self.terms_resent += o.msgs.len() as u64;
+            o.sent_at = Instant::now();
+        }
+        Ok(after.saturating_sub(o.sent_at.elapsed()))
     }
 
     /// The agents (ids) whose terms addressed to me belong to tick k's sum: those that sense
@@ -678,7 +727,11 @@ impl AgentNode {
             &self.name,
             self.last_tick + 1,
             &self.phases,
-            serde_json::json!({ "inbox": c, "fail_safe_ticks": self.fail_safe_ticks }),
+            serde_json::json!({
+                "inbox": c,
+                "fail_safe_ticks": self.fail_safe_ticks,
+                "terms_resent": self.terms_resent,
+            }),
         );
     }
 
@@ -694,14 +747,13 @@ impl AgentNode {
     ) -> Result<End, Abort> {
         let n = self.ids.len();
         let mut states: BTreeMap<u64, Vec<Option<StateMsg>>> = BTreeMap::new();
-        // tick -> source -> every sample (writer, message) of that tick.
-        type Received = HashMap<AgentId, Vec<(GuidPrefix, GradientTerms)>>;
         let mut terms: BTreeMap<u64, Received> = BTreeMap::new();
         let mut k: u64 = 0;
         let mut started = false;
         let mut phase = Phase::States;
         let mut phase_start = Instant::now();
         let mut lap = Instant::now();
+        let mut outstanding: Option<Outstanding> = None;
         loop {
             self.check_stop()?;
             let floor = k;
@@ -746,6 +798,9 @@ impl AgentNode {
                             break;
                         };
                         k = kk;
+                        if let Some(o) = outstanding.take_if(|o| o.tick < k) {
+                            self.note_cycle(o.first_sent.elapsed());
+                        }
                         if !started {
                             // The wait for the first states is start-up, not a tick's cost.
                             lap = Instant::now();
@@ -754,26 +809,16 @@ impl AgentNode {
                         states.retain(|&t, _| t >= k);
                         terms.retain(|&t, _| t >= k);
                         self.phases.lap(0, &mut lap);
-                        let st: Vec<StateMsg> = states[&k]
-                            .iter()
-                            .map(|m| m.clone().unwrap_or_default())
-                            .collect();
-                        if !self.may_answer(&st[self.idx], tick_timeout)? {
+                        let Some((next, sent)) = self.start_tick(k, &states[&k], tick_timeout)?
+                        else {
+                            // Another process answers for this agent: not this one.
                             k += 1;
                             phase_start = Instant::now();
                             continue;
-                        }
-                        // One set of observations for the terms, the audience and the senders.
-                        let obs: Vec<Observation> = st.iter().map(nd::observation_of).collect();
-                        let (own, failed) = self.compute_terms(k, &st, &obs);
-                        self.publish_terms(k, &own, &obs)?;
-                        let senders = self.senders(&st, &obs);
-                        self.phases.lap(1, &mut lap);
-                        phase = Phase::Terms {
-                            own,
-                            failed,
-                            senders,
                         };
+                        self.phases.lap(1, &mut lap);
+                        outstanding = Some(sent);
+                        phase = next;
                         phase_start = Instant::now();
                         progressed = true;
                     }
@@ -795,47 +840,12 @@ impl AgentNode {
                         } else {
                             tick_timeout
                         };
-                        // The answer of every sender of tick k, from its controller.
-                        let mut answers = Vec::new();
-                        let mut missing = Vec::new();
-                        for id in senders {
-                            let j = self.s.index_of(*id).unwrap_or(0);
-                            let c = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
-                            let got = terms.get(&k).and_then(|r| r.get(id)).and_then(|v| {
-                                v.iter()
-                                    .find(|(w, _)| c == GuidPrefix::default() || *w == c)
-                            });
-                            match got {
-                                Some((_, m)) => answers.push(m.clone()),
-                                None => missing.push(*id),
-                            }
-                        }
+                        let (answers, missing) = self.answers(senders, st, terms.get(&k));
                         if !missing.is_empty() && phase_start.elapsed() <= limit {
                             break; // keep waiting
                         }
-                        for id in self.others.clone() {
-                            self.note_overdue(
-                                id,
-                                missing.contains(&id),
-                                &format!("lockstep tick {k}"),
-                            );
-                        }
-                        if !missing.is_empty() {
-                            self.inbox.counters.missing_terms += 1;
-                        }
-                        let mut all = own.clone();
-                        for m in &answers {
-                            if let Some(t) = self.inbox.usable_terms(m, self.me) {
-                                all.extend(t);
-                            }
-                        }
-                        self.count_foreign_terms(terms.get(&k), st);
-                        self.phases.lap(2, &mut lap);
-                        let own_state = st[self.idx].clone().unwrap_or_default();
-                        let failed = *failed;
-                        let u = self.compute_u(&own_state, all, failed);
-                        self.publish_u(k, &u)?;
-                        self.phases.lap(3, &mut lap);
+                        let got = terms.get(&k);
+                        self.answer(k, st, got, own, *failed, &answers, &missing, &mut lap)?;
                         states.retain(|&t, _| t > k);
                         terms.retain(|&t, _| t > k);
                         k += 1;
@@ -859,17 +869,125 @@ impl AgentNode {
                     )));
                 }
             }
-            self.sh.wait(Duration::from_millis(100))?;
+            let mut wait = Duration::from_millis(100);
+            if let Some(mut o) = outstanding.take() {
+                wait = wait.min(self.resend_due(&mut o)?);
+                outstanding = Some(o);
+            }
+            self.sh.wait(wait)?;
         }
+    }
+
+    /// Starts lockstep tick k from its complete states: my terms, computed and sent. Returns
+    /// the phase that waits for the others' terms and what I sent (to send again if the tick
+    /// stalls), or None when this process may not answer (see [`Self::may_answer`]).
+    fn start_tick(
+        &mut self,
+        k: u64,
+        states: &[Option<StateMsg>],
+        tick_timeout: Duration,
+    ) -> Result<Option<(Phase, Outstanding)>, Abort> {
+        let st: Vec<StateMsg> = states
+            .iter()
+            .map(|m| m.clone().unwrap_or_default())
+            .collect();
+        if !self.may_answer(&st[self.idx], tick_timeout)? {
+            return Ok(None);
+        }
+        // One set of observations for the terms, the audience and the senders.
+        let obs: Vec<Observation> = st.iter().map(nd::observation_of).collect();
+        let (own, failed) = self.compute_terms(k, &st, &obs);
+        let msgs = self.publish_terms(k, &own, &obs)?;
+        let now = Instant::now();
+        let sent = Outstanding {
+            tick: k,
+            msgs,
+            first_sent: now,
+            sent_at: now,
+        };
+        let senders = self.senders(&st, &obs);
+        let phase = Phase::Terms {
+            own,
+            failed,
+            senders,
+        };
+        Ok(Some((phase, sent)))
+    }
+
+    /// Folds one lockstep cycle (my terms sent -> the next tick's states) into the running
+    /// mean that sets [`Self::resend_after`].
+    fn note_cycle(&mut self, cycle: Duration) {
+        let c = cycle.as_secs_f64();
+        self.cycle_s = if self.cycle_s == 0.0 {
+            c
+        } else {
+            0.9 * self.cycle_s + 0.1 * c
+        };
+    }
+
+    /// The answer of every sender of a lockstep tick that came from its controller (as the
+    /// tick's states name it), and the senders still missing.
+    fn answers(
+        &self,
+        senders: &[AgentId],
+        st: &[Option<StateMsg>],
+        got: Option<&Received>,
+    ) -> (Vec<GradientTerms>, Vec<AgentId>) {
+        let mut answers = Vec::new();
+        let mut missing = Vec::new();
+        for id in senders {
+            let j = self.s.index_of(*id).unwrap_or(0);
+            let c = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
+            let from_controller = got.and_then(|r| r.get(id)).and_then(|v| {
+                v.iter()
+                    .find(|(w, _)| c == GuidPrefix::default() || *w == c)
+            });
+            match from_controller {
+                Some((_, m)) => answers.push(m.clone()),
+                None => missing.push(*id),
+            }
+        }
+        (answers, missing)
+    }
+
+    /// Answers lockstep tick k with the terms that came (the missing senders are reported and
+    /// left out): my terms plus theirs -> u_i, published.
+    #[allow(clippy::too_many_arguments)]
+    fn answer(
+        &mut self,
+        k: u64,
+        st: &[Option<StateMsg>],
+        got: Option<&Received>,
+        own: &[GradientTerm],
+        failed: bool,
+        answers: &[GradientTerms],
+        missing: &[AgentId],
+        lap: &mut Instant,
+    ) -> Result<(), Abort> {
+        for id in self.others.clone() {
+            self.note_overdue(id, missing.contains(&id), &format!("lockstep tick {k}"));
+        }
+        if !missing.is_empty() {
+            self.inbox.counters.missing_terms += 1;
+        }
+        let mut all = own.to_vec();
+        for m in answers {
+            if let Some(t) = self.inbox.usable_terms(m, self.me) {
+                all.extend(t);
+            }
+        }
+        self.count_foreign_terms(got, st);
+        self.phases.lap(2, lap);
+        let own_state = st[self.idx].clone().unwrap_or_default();
+        let u = self.compute_u(&own_state, all, failed);
+        self.publish_u(k, &u)?;
+        self.phases.lap(3, lap);
+        Ok(())
     }
 
     /// Counts the terms samples of a finished tick that came from a process other than the
     /// source's controller.
-    fn count_foreign_terms(
-        &mut self,
-        got: Option<&HashMap<AgentId, Vec<(GuidPrefix, GradientTerms)>>>,
-        st: &[Option<StateMsg>],
-    ) {
+    fn count_foreign_terms(&mut self, got: Option<&Received>, st: &[Option<StateMsg>]) {
         for (id, v) in got.into_iter().flatten() {
             let j = self.s.index_of(*id).unwrap_or(0);
             let controller = st[j].as_ref().map(|m| m.controller).unwrap_or_default();

@@ -34,6 +34,31 @@ fn unsupported<T>(what: &str) -> Result<T, SchemaError> {
     )))
 }
 
+/// The `(ros_type, field_name)` list of a `.msg` text, the form [`fields`] gives: comments
+/// and constants skipped, package prefixes removed (`std_msgs/Header` -> `Header`), `byte`
+/// read as `uint8` (one octet on the wire, a u8 in Rust). Lines that are not a field are
+/// skipped, so a malformed text gives a short list, which the comparison then shows.
+pub fn msg_fields(text: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for raw in text.lines() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        let mut parts = line.split_whitespace();
+        let (Some(ty), Some(name)) = (parts.next(), parts.next()) else {
+            continue;
+        };
+        if line.contains('=') {
+            continue; // a constant
+        }
+        let base = ty.rsplit('/').next().unwrap_or(ty);
+        let ty = match base.strip_prefix("byte") {
+            Some(rest) if rest.is_empty() || rest.starts_with('[') => format!("uint8{rest}"),
+            _ => base.to_string(),
+        };
+        out.push((ty, name.to_string()));
+    }
+    out
+}
+
 /// The `(ros_type, field_name)` list of a struct value, in wire order.
 pub fn fields<T: Serialize>(value: &T) -> Result<Vec<(String, String)>, SchemaError> {
     value.serialize(FieldLister)
@@ -342,5 +367,26 @@ impl ser::Serializer for TypeNamer {
         _l: usize,
     ) -> Result<Self::SerializeStructVariant, SchemaError> {
         unsupported("an enum")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::msg_fields;
+
+    #[test]
+    fn msg_text_fields_skip_comments_constants_and_packages() {
+        let text = "# a comment\nuint8 READY=1\nstd_msgs/Header header  # stamp\n\nbyte[12] id\nfloat64[6] x\nstring s \"default\"\n";
+        let got = msg_fields(text);
+        let want = [
+            ("Header", "header"),
+            ("uint8[12]", "id"),
+            ("float64[6]", "x"),
+            ("string", "s"),
+        ];
+        assert_eq!(
+            got,
+            want.map(|(t, n)| (t.to_string(), n.to_string())).to_vec()
+        );
     }
 }

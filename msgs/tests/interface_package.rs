@@ -4,7 +4,7 @@
 use formation_msgs::formation_msgs::{
     AgentState, AgentStates, GradientTerm, GradientTerms, NodeStatus,
 };
-use formation_msgs::schema::fields;
+use formation_msgs::schema::{fields, msg_fields};
 use formation_msgs::{
     builtin_interfaces, diagnostic_msgs as dm, geometry_msgs as gm, nav_msgs,
     rcl_interfaces as rcl, rosgraph_msgs, sensor_msgs, std_msgs, tf2_msgs,
@@ -13,35 +13,9 @@ use formation_msgs::{
 use serde::Serialize;
 use std::path::Path;
 
-/// `(type, name)` of every field of a `.msg` text, constants and comments skipped, package
-/// prefixes removed (`std_msgs/Header` -> `Header`).
-fn parse_msg(text: &str) -> Vec<(String, String)> {
-    let mut out = Vec::new();
-    for raw in text.lines() {
-        let line = raw.split('#').next().unwrap().trim();
-        if line.is_empty() {
-            continue;
-        }
-        let mut parts = line.split_whitespace();
-        let ty = parts.next().unwrap();
-        let rest: String = parts.collect::<Vec<_>>().join(" ");
-        if rest.contains('=') {
-            continue; // constant
-        }
-        let name = rest
-            .split_whitespace()
-            .next()
-            .expect("field name")
-            .to_string();
-        let ty = ty.rsplit('/').next().unwrap().to_string();
-        out.push((ty, name));
-    }
-    out
-}
-
 fn check<T: Serialize + RosMessage>(value: &T, msg_text: &str) {
     let rust = fields(value).unwrap_or_else(|e| panic!("{}: {e}", T::ros_type_name()));
-    let msg = parse_msg(msg_text);
+    let msg = msg_fields(msg_text);
     assert_eq!(
         rust,
         msg,
@@ -53,7 +27,7 @@ fn check<T: Serialize + RosMessage>(value: &T, msg_text: &str) {
 /// Like [`check`], for a request or response of a service (`part` = "request" / "response").
 fn check_srv_part<T: Serialize>(value: &T, srv: &str, part: &str, text: &str) {
     let rust = fields(value).unwrap_or_else(|e| panic!("{srv} {part}: {e}"));
-    let msg = parse_msg(text);
+    let msg = msg_fields(text);
     assert_eq!(
         rust, msg,
         "{srv} {part}: Rust fields (left) differ from the .srv definition (right)"

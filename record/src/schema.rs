@@ -166,35 +166,11 @@ pub fn full_text(type_name: &str) -> Result<String> {
 mod tests {
     use super::*;
     use formation_msgs::formation_msgs::{AgentState, GradientTerm, GradientTerms, NodeStatus};
-    use formation_msgs::schema::fields;
+    use formation_msgs::schema::{fields, msg_fields};
     use formation_msgs::{
         builtin_interfaces, geometry_msgs as gm, nav_msgs, rosgraph_msgs, std_msgs, RosMessage,
     };
     use serde::Serialize;
-
-    /// `(type, name)` of the fields of a `.msg` text, constants skipped, packages removed.
-    fn msg_fields(text: &str) -> Vec<(String, String)> {
-        let mut out = Vec::new();
-        for raw in text.lines() {
-            let line = raw.split('#').next().unwrap().trim();
-            if line.is_empty() {
-                continue;
-            }
-            let mut parts = line.split_whitespace();
-            let ty = parts.next().unwrap();
-            let rest: Vec<&str> = parts.collect();
-            if rest.join(" ").contains('=') {
-                continue;
-            }
-            // `byte` is one octet on the wire: a u8 in Rust.
-            let ty = match ty.rsplit('/').next().unwrap() {
-                "byte" => "uint8".to_string(),
-                t => t.to_string(),
-            };
-            out.push((ty, rest[0].to_string()));
-        }
-        out
-    }
 
     fn agrees<T: Serialize + RosMessage>(value: &T) {
         let name = T::ros_type_name();

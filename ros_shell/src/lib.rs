@@ -83,6 +83,29 @@ pub mod qos {
         }
     }
 
+    /// `/agent_<i>/incoming_terms`: **best-effort, volatile, keep-last 16**.
+    ///
+    /// Terms are the bulk of a tick's samples (each agent sends one to every agent it senses),
+    /// and a reliable sample costs its reader an ACKNACK datagram back (RustDDS piggybacks a
+    /// heartbeat that asks for one on every DATA), which wakes the writer's event loop in turn:
+    /// best-effort halves the datagrams of the terms. Measured (`formation bench`, 32 agents,
+    /// lockstep): 60 -> 80-108 ticks/s. Lockstep does not rely on the transport for these:
+    /// an agent whose tick does not advance sends its terms of that tick again (the agent's
+    /// lockstep loop, `RESEND_MIN`), so a lost one costs a delay, never a different result.
+    pub const fn terms() -> QosProfile {
+        QosProfile {
+            reliability: Reliability::BestEffort,
+            durability: Durability::Volatile,
+            history: History::KeepLast {
+                depth: CONTROL_DEPTH,
+            },
+            deadline: None,
+            lifespan: None,
+            liveliness: Liveliness::Automatic,
+            liveliness_lease: None,
+        }
+    }
+
     /// The parameter services: `rmw_qos_profile_services_default` (reliable, volatile,
     /// keep-last 10), what rclpy's and rclcpp's clients use.
     pub const fn services() -> QosProfile {

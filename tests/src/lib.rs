@@ -162,6 +162,71 @@ pub fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_str(&t).unwrap()
 }
 
+/// `formation simulate SCENARIO` into the scratch folder `simulate-<name>`: the in-process
+/// reference a lockstep run reproduces bit for bit. `codes` are the exit codes accepted (0:
+/// converged; a shortened run may end 1, not converged); panics with the output otherwise.
+pub fn simulate(scenario: &Path, name: &str, codes: &[i32]) -> PathBuf {
+    let out = scratch(&format!("simulate-{name}"));
+    let o = run_bounded(
+        Command::new(bin("formation"))
+            .arg("simulate")
+            .arg(scenario)
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet"),
+        Duration::from_secs(120),
+        "formation simulate",
+    );
+    assert!(
+        o.status.code().is_some_and(|c| codes.contains(&c)) && out.join("trajectory.csv").is_file(),
+        "formation simulate {} (accepted exit codes {codes:?}):\n{}",
+        scenario.display(),
+        text(&o)
+    );
+    out
+}
+
+/// Whether two run folders hold the same `trajectory.csv`, byte for byte; the error names the
+/// first row that differs.
+pub fn same_trajectory(a: &Path, b: &Path) -> Result<(), String> {
+    let read = |d: &Path| {
+        std::fs::read_to_string(d.join("trajectory.csv"))
+            .map_err(|e| format!("{}: {e}", d.display()))
+    };
+    let (x, y) = (read(a)?, read(b)?);
+    if x == y {
+        return Ok(());
+    }
+    let (lx, ly): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
+    let row = lx.iter().zip(&ly).position(|(p, q)| p != q);
+    let show = |l: &[&str]| {
+        row.and_then(|r| l.get(r))
+            .copied()
+            .unwrap_or("-")
+            .to_string()
+    };
+    Err(format!(
+        "trajectory.csv of {} and {} differ: {} vs {} rows, first different row {row:?}:\n  {}\n  {}",
+        a.display(),
+        b.display(),
+        lx.len(),
+        ly.len(),
+        show(&lx),
+        show(&ly)
+    ))
+}
+
+/// `config/paper.yaml` with another `t_final`, written into `dir`.
+pub fn paper_with_t_final(dir: &Path, t_final: f64) -> PathBuf {
+    let yaml = std::fs::read_to_string(config("paper.yaml")).unwrap();
+    let (mut s, report) = formation_core::validate::load(&yaml, "paper.yaml").unwrap();
+    assert!(report.is_ok());
+    s.t_final = t_final;
+    let p = dir.join(format!("paper_t{t_final}.yaml"));
+    std::fs::write(&p, s.to_yaml()).unwrap();
+    p
+}
+
 /// Asserts the six specs held and every edge converged below `max_edge_error`.
 pub fn assert_converged(s: &serde_json::Value, max_edge_error: f64) {
     assert_eq!(s["all_specs_held"], true, "not all specs held: {s:#}");

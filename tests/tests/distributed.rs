@@ -10,7 +10,6 @@
 
 use formation_tests::*;
 use std::path::PathBuf;
-use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 use std::time::Duration;
 
@@ -44,37 +43,13 @@ static HETERO: OnceLock<PathBuf> = OnceLock::new();
 
 fn simulate(name: &str) -> PathBuf {
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
-    let out = scratch(&format!("simulate-{name}"));
-    let o = run_bounded(
-        Command::new(bin("formation"))
-            .arg("simulate")
-            .arg(config(&format!("{name}.yaml")))
-            .arg("--out")
-            .arg(&out)
-            .arg("--quiet"),
-        Duration::from_secs(120),
-        "formation simulate",
-    );
-    assert!(
-        o.status.success(),
-        "formation simulate {name} failed:\n{}",
-        text(&o)
-    );
-    out
+    formation_tests::simulate(&config(&format!("{name}.yaml")), name, &[0])
 }
 
 fn assert_same_trajectory(distributed: &std::path::Path, in_process: &std::path::Path) {
-    let a = std::fs::read_to_string(distributed.join("trajectory.csv")).unwrap();
-    let b = std::fs::read_to_string(in_process.join("trajectory.csv")).unwrap();
-    let (la, lb): (Vec<&str>, Vec<&str>) = (a.lines().collect(), b.lines().collect());
-    assert_eq!(la.len(), lb.len(), "different number of rows");
-    for (k, (x, y)) in la.iter().zip(&lb).enumerate() {
-        assert_eq!(
-            x, y,
-            "row {k} differs (distributed first, in-process second)"
-        );
+    if let Err(e) = same_trajectory(distributed, in_process) {
+        panic!("{e} (distributed first, in-process second)");
     }
-    assert_eq!(a, b);
 }
 
 #[test]

@@ -540,53 +540,11 @@ fn assert_no_process_left(hosts: &[&Host]) {
 // ---------------------------------------------------------------------------------------------
 // Scenarios, references, margins.
 
-/// `config/paper.yaml` with another `t_final`, written into `dir`.
-fn paper_with_t_final(dir: &Path, t_final: f64) -> PathBuf {
-    let yaml = std::fs::read_to_string(config("paper.yaml")).unwrap();
-    let (mut s, report) = formation_core::validate::load(&yaml, "paper.yaml").unwrap();
-    assert!(report.is_ok());
-    s.t_final = t_final;
-    let p = dir.join(format!("paper_t{t_final}.yaml"));
-    std::fs::write(&p, s.to_yaml()).unwrap();
-    p
-}
-
 /// `formation simulate` of a scenario (the lockstep reference: a lockstep run reproduces it
-/// bit for bit, tests/tests/distributed.rs).
+/// bit for bit, tests/tests/distributed.rs). Exit 1 (not converged) is expected of a shortened
+/// run; the trajectory is what counts.
 fn simulate(scenario: &Path, name: &str) -> PathBuf {
-    let out = scratch(&format!("faults-sim-{name}"));
-    let o = run_bounded(
-        Command::new(bin("formation"))
-            .arg("simulate")
-            .arg(scenario)
-            .arg("--out")
-            .arg(&out)
-            .arg("--quiet"),
-        Duration::from_secs(60),
-        "formation simulate",
-    );
-    // Exit 1 (not converged) is expected of a shortened run; the trajectory is what counts.
-    assert!(
-        matches!(o.status.code(), Some(0 | 1)) && out.join("trajectory.csv").is_file(),
-        "{}",
-        text(&o)
-    );
-    out
-}
-
-fn same_trajectory(a: &Path, b: &Path) -> Result<(), String> {
-    let x = std::fs::read_to_string(a.join("trajectory.csv")).map_err(|e| e.to_string())?;
-    let y = std::fs::read_to_string(b.join("trajectory.csv")).map_err(|e| e.to_string())?;
-    if x == y {
-        return Ok(());
-    }
-    let (lx, ly): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
-    let row = lx.iter().zip(&ly).position(|(p, q)| p != q);
-    Err(format!(
-        "trajectory.csv differs: {} vs {} rows, first different row {row:?}",
-        lx.len(),
-        ly.len()
-    ))
+    formation_tests::simulate(scenario, &format!("faults-{name}"), &[0, 1])
 }
 
 /// The numbers that say how close a run came to each spec's edge.
@@ -907,9 +865,9 @@ fn realtime_paper_holds_every_spec_with_5pct_loss_and_5ms_delay_from_the_start()
 #[test]
 fn lockstep_over_a_lossy_wire_is_bit_identical_to_simulate() {
     let _cpu = cpu();
-    // Each lost sample stalls its tick until the writer's next periodic heartbeat (RustDDS:
-    // up to 1 s), ~0.5 s per tick at 5% loss: 20 ticks (the steepest part of the run, u up to
-    // 8.5e3 N) keep this to ~10 s.
+    // Each lost state or wrench stalls its tick until the writer's next periodic heartbeat
+    // (RustDDS: up to 1 s; a lost term only until its agent sends it again), ~0.4 s per tick
+    // at 5% loss: 20 ticks (the steepest part of the run, u up to 8.5e3 N) keep this to ~8 s.
     let dir = scratch("faults-lockstep-lossy-in");
     let scenario = paper_with_t_final(&dir, 0.2);
     let sim = simulate(&scenario, "paper0.2");

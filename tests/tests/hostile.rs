@@ -12,7 +12,6 @@
 
 use formation_tests::*;
 use std::path::Path;
-use std::process::Command;
 use std::sync::Mutex;
 use std::time::Duration;
 
@@ -70,19 +69,10 @@ kill $R; wait
     );
 
     // Nothing the rogue sent was used: the trajectory is the in-process one, bit for bit.
-    let sim = scratch("rogue-sim");
-    let o = run_bounded(
-        Command::new(bin("formation"))
-            .args(["simulate", "--quiet", "--out"])
-            .arg(&sim)
-            .arg(&sc),
-        Duration::from_secs(60),
-        "formation simulate",
-    );
-    assert!(o.status.success(), "{}", text(&o));
-    let a = std::fs::read(dir.join("trajectory.csv")).unwrap();
-    let b = std::fs::read(sim.join("trajectory.csv")).unwrap();
-    assert!(a == b, "a rogue publisher changed the run");
+    let sim = simulate(&sc, "rogue", &[0]);
+    if let Err(e) = same_trajectory(&dir, &sim) {
+        panic!("a rogue publisher changed the run: {e}");
+    }
 
     // ... and every kind was refused and counted where it arrived.
     let s = summary(&dir);

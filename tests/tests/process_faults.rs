@@ -9,23 +9,12 @@
 //! * the world SIGKILLed: every agent stops commanding and exits with a clear message.
 
 use formation_tests::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::time::Duration;
 
 /// One run at a time (2 cores).
 static CPU: Mutex<()> = Mutex::new(());
-
-/// The paper scenario with another t_final, in `dir`.
-fn paper_with_t_final(dir: &Path, t_final: f64) -> PathBuf {
-    let yaml = std::fs::read_to_string(config("paper.yaml")).unwrap();
-    let (mut s, report) = formation_core::validate::load(&yaml, "paper.yaml").unwrap();
-    assert!(report.is_ok());
-    s.t_final = t_final;
-    let path = dir.join(format!("paper_{t_final}.yaml"));
-    std::fs::write(&path, s.to_yaml()).unwrap();
-    path
-}
 
 fn run_script(dir: &Path, script: &str, limit: Duration) -> String {
     let o = run_bounded(&mut netns_script(script), limit, "hand-started nodes");

@@ -16,7 +16,7 @@
 //! `--features ros_shell/security`).
 
 use formation_tests::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
@@ -141,26 +141,6 @@ fn read(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join(name)).unwrap_or_default()
 }
 
-fn simulate_paper() -> PathBuf {
-    let out = scratch("security-simulate");
-    let o = run_bounded(
-        Command::new(bin("formation"))
-            .arg("simulate")
-            .arg(config("paper.yaml"))
-            .arg("--out")
-            .arg(&out)
-            .arg("--quiet"),
-        Duration::from_secs(120),
-        "formation simulate",
-    );
-    assert!(
-        o.status.success(),
-        "formation simulate failed:\n{}",
-        text(&o)
-    );
-    out
-}
-
 #[test]
 fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent() {
     if skipped("secure lockstep run") {
@@ -243,7 +223,7 @@ wait $R2; echo "rogue_own_ca_exit=$?"
     assert_eq!(s["clock"], "lockstep");
     assert_eq!(s["ticks"], 3000);
     assert_converged(&s, 1e-3);
-    let sim = simulate_paper();
+    let sim = simulate(&config("paper.yaml"), "security-paper", &[0]);
     let (a, b) = (read(&out, "trajectory.csv"), read(&sim, "trajectory.csv"));
     assert!(!a.is_empty());
     assert!(a == b, "trajectory.csv differs from formation simulate");
