@@ -276,6 +276,12 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
 
 /// The shortest wait before a lockstep agent sends its terms of a tick again.
 const RESEND_MIN: Duration = Duration::from_millis(10);
+/// The wait before it sends its terms of the first tick again (no cycle measured yet).
+const RESEND_FIRST: Duration = Duration::from_millis(100);
+/// The longest wait before it sends them again: over a lossy link the reliable topics'
+/// repairs make cycles of a second and more, and four of those would let a lost term hold
+/// its tick for seconds (once past `--tick-timeout`, 10 s).
+const RESEND_MAX: Duration = Duration::from_millis(250);
 
 /// My terms of the lockstep tick in progress, sent again while that tick does not advance:
 /// `incoming_terms` is best-effort ([`qos::terms`]), and a lost sample would otherwise hold
@@ -441,6 +447,7 @@ impl AgentNode {
             let missing = self.handshake_missing();
             if missing.is_empty() {
                 self.publish_status(NodeStatus::READY, 0, "");
+                self.sh.started();
                 info!(
                     "{}: READY after {:.2} s",
                     self.name,
@@ -588,10 +595,14 @@ impl AgentNode {
     }
 
     /// How long my terms of a lockstep tick may go unanswered (the tick does not advance)
-    /// before I send them again: four mean cycles, at least [`RESEND_MIN`], so that a busy
-    /// machine's ordinary waits do not double the traffic.
+    /// before I send them again: four mean cycles, so that a busy machine's ordinary waits do
+    /// not double the traffic, within [`RESEND_MIN`]..=[`RESEND_MAX`].
     fn resend_after(&self) -> Duration {
-        RESEND_MIN.max(Duration::from_secs_f64(4.0 * self.cycle_s))
+        if self.cycle_s == 0.0 {
+            // Tick 0: no cycle measured yet, and its wait includes the world's start.
+            return RESEND_FIRST;
+        }
+        Duration::from_secs_f64(4.0 * self.cycle_s).clamp(RESEND_MIN, RESEND_MAX)
     }
 
     /// Sends my terms of the tick in progress again once [`Self::resend_after`] has passed

@@ -41,6 +41,7 @@ pub mod params;
 pub mod ros_args;
 pub mod security;
 pub mod stats;
+pub mod watchdog;
 
 pub mod qos {
     //! The QoS profiles of every topic. See `docs/distributed.md` ("QoS").
@@ -341,6 +342,7 @@ fn retry_when_busy<T, E: std::fmt::Debug>(
     let mut delay = Duration::from_millis(2);
     let mut waited = Duration::ZERO;
     loop {
+        watchdog::beat();
         match create() {
             Ok(x) => return Ok(x),
             Err(e) => {
@@ -444,8 +446,13 @@ impl GraphAnnouncer {
 
 const STATUS_TOKEN: mio1::Token = mio1::Token(0);
 
-/// The parameter services and the graph re-announcer are created this long after the node,
-/// by [`Shell::wait`], not with the node's other endpoints.
+/// The parameter services and the graph re-announcer are created by [`Shell::wait`] once the
+/// node has said it started ([`Shell::started`], after its start-up handshake) and at least
+/// this long after the node, not with the node's other endpoints.
+///
+/// After the handshake, because creating an endpoint while RustDDS 0.15 is flooded by the
+/// discovery of many starting participants can deadlock it (the [`watchdog`] module tells the
+/// story; it hung 1 of 6 starts of 32 agents when these were created at 1 s, mid-flood).
 ///
 /// Found with rclpy 7.1.6 / Fast DDS 2.14 beside a run (docs/ros2.md, "Known issue"): every
 /// endpoint a RustDDS participant creates in its start-up burst raises the odds that Fast DDS
@@ -459,6 +466,8 @@ pub const LATE_ENDPOINTS_AFTER: Duration = Duration::from_millis(1000);
 struct Late {
     at: Instant,
     serve_params: bool,
+    /// [`Shell::started`] was called.
+    started: bool,
 }
 /// Poll tokens of the six parameter services (subscriptions count up from 1).
 const PARAM_TOKEN: usize = 1 << 30;
@@ -504,6 +513,14 @@ impl Shell {
         params: Option<params::ParamStore>,
     ) -> Result<Shell> {
         let fqn = ros.fully_qualified_name(default_name);
+        if params.is_some() {
+            // A node (world, agent), not a tool: a hang while it starts is an error.
+            watchdog::arm(
+                watchdog::STALL,
+                Duration::from_secs(1),
+                watchdog::exit_stuck,
+            );
+        }
         // DDS Security when ROS_SECURITY_ENABLE=true (docs/security.md); an error if it is
         // asked for and cannot be had, never a silently insecure participant.
         let (opts, sec) = security::context_options(ContextOptions::new().domain_id(domain), &fqn)?;
@@ -545,6 +562,7 @@ impl Shell {
             late: Some(Late {
                 at: Instant::now() + LATE_ENDPOINTS_AFTER,
                 serve_params,
+                started: false,
             }),
             context,
             node,
@@ -574,7 +592,10 @@ impl Shell {
     /// Creates the parameter services and the graph re-announcer once it is time (see
     /// [`LATE_ENDPOINTS_AFTER`]); a failure is logged, and the node runs without them.
     fn create_late_endpoints(&mut self) {
-        let due = self.late.as_ref().is_some_and(|l| Instant::now() >= l.at);
+        let due = self
+            .late
+            .as_ref()
+            .is_some_and(|l| l.started && Instant::now() >= l.at);
         if !due {
             return;
         }
@@ -594,6 +615,17 @@ impl Shell {
         match GraphAnnouncer::new(&self.context) {
             Ok(g) => self.graph = Some(g),
             Err(e) => log::warn!("{fqn}: no ros_discovery_info re-announcer: {e:#}"),
+        }
+        // Every endpoint of this node exists now.
+        watchdog::disarm();
+    }
+
+    /// The node's start-up is over (its handshake done): the parameter services and the graph
+    /// re-announcer are created by the next [`Shell::wait`] from [`LATE_ENDPOINTS_AFTER`] on.
+    /// A node that never calls this (a tool) has neither.
+    pub fn started(&mut self) {
+        if let Some(l) = self.late.as_mut() {
+            l.started = true;
         }
     }
 
@@ -668,6 +700,7 @@ impl Shell {
     /// change, a signal arrived, or `timeout` passed. Returns whether anything woke it.
     /// Parameter requests that arrived are answered before it returns.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool> {
+        watchdog::beat();
         let interrupted = match self.poll.poll(&mut self.events, Some(timeout)) {
             Ok(()) => false,
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => true,

@@ -549,6 +549,7 @@ impl WorldNode {
             let missing = self.handshake_missing(n);
             if missing.is_empty() {
                 self.learn_participants();
+                self.sh.started();
                 info!(
                     "/world: every agent is READY and discovered after {:.2} s",
                     t0.elapsed().as_secs_f64()
@@ -655,15 +656,18 @@ impl WorldNode {
                 )
             })
             .collect();
-        self.states_pub.publish(AgentStates {
-            header: ros_shell::header(stamp, "world"),
-            tick: k,
-            states: states.clone(),
-        })?;
         // The tool topics go out only while some process reads them (a check of the DDS graph
         // once a second): at 32 agents the 65 unread messages cost the world ~0.9 ms per tick.
         let n = self.ids.len();
-        for (i, m) in states.into_iter().enumerate() {
+        // A copy for the per-agent topics only when someone reads or records them.
+        let per_agent = rec.is_some() || heard[..n].iter().any(|h| *h);
+        let for_tools = per_agent.then(|| states.clone());
+        self.states_pub.publish(AgentStates {
+            header: ros_shell::header(stamp, "world"),
+            tick: k,
+            states,
+        })?;
+        for (i, m) in for_tools.into_iter().flatten().enumerate() {
             if let Some(rec) = rec {
                 rec.put(&self.state_pubs[i].topic, &m, stamp);
             }
