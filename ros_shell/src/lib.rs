@@ -89,21 +89,17 @@ pub mod qos {
     /// Terms are the bulk of a tick's samples (each agent sends one to every agent it senses),
     /// and a reliable sample costs its reader an ACKNACK datagram back (RustDDS piggybacks a
     /// heartbeat that asks for one on every DATA), which wakes the writer's event loop in turn:
-    /// best-effort halves the datagrams of the terms. Measured (`formation bench`, 32 agents,
-    /// lockstep): 60 -> 80-108 ticks/s. Lockstep does not rely on the transport for these:
-    /// an agent whose tick does not advance sends its terms of that tick again (the agent's
+    /// best-effort halves the datagrams of the terms. Measured side by side (`formation
+    /// bench`, lockstep, 32 agents): faster in 8 of 9 pairs, 33-62 -> 52-93 ticks/s on a busy
+    /// machine (docs/benchmarks.md). Lockstep does not rely on the transport for these: an
+    /// agent whose tick does not advance sends its terms of that tick again (the agent's
     /// lockstep loop, `RESEND_MIN`), so a lost one costs a delay, never a different result.
+    /// Otherwise as [`control`].
     pub const fn terms() -> QosProfile {
         QosProfile {
             reliability: Reliability::BestEffort,
             durability: Durability::Volatile,
-            history: History::KeepLast {
-                depth: CONTROL_DEPTH,
-            },
-            deadline: None,
-            lifespan: None,
-            liveliness: Liveliness::Automatic,
-            liveliness_lease: None,
+            ..control()
         }
     }
 

@@ -248,7 +248,6 @@ mod wire {
                     std::ptr::null(),
                 );
             }
-            let now = Instant::now();
             let imp = *cfg.lock().unwrap();
             for src in 0..n {
                 if pfds[src].revents & libc::POLLIN == 0 {
@@ -266,6 +265,10 @@ mod wire {
                     if got <= 0 {
                         break;
                     }
+                    // Stamped as it is read: a frame that came while this thread was busy (or
+                    // descheduled) must not inherit an earlier time, or it would get less
+                    // than `delay` (seen on a loaded machine: a 6 ms round trip for 2 x 5 ms).
+                    let now = Instant::now();
                     let frame = &buf[..got as usize];
                     if frame.len() < 14 {
                         continue;
