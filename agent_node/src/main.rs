@@ -574,6 +574,9 @@ impl AgentNode {
         }
         let mut sent = Vec::new();
         for t in nd::audience(&self.s, self.idx, obs) {
+            if self.to_pubs[t].is_none() {
+                continue;
+            }
             let target = self.ids[t];
             let mine: Vec<GradientTerm> =
                 own.iter().filter(|x| x.target == target).copied().collect();
@@ -584,11 +587,9 @@ impl AgentNode {
                     grad: [f64::NAN; 6],
                 });
             }
-            if let Some(p) = &self.to_pubs[t] {
-                p.publish(m.clone())?;
-                sent.push((t, m));
-            }
+            sent.push((t, m));
         }
+        self.send_terms(&sent)?;
         self.terms_pub
             .publish(nd::terms_msg(&self.clock, k, self.me, own))?;
         Ok(sent)
@@ -605,16 +606,22 @@ impl AgentNode {
         Duration::from_secs_f64(4.0 * self.cycle_s).clamp(RESEND_MIN, RESEND_MAX)
     }
 
+    /// Each (target index, message) on that target's `incoming_terms`.
+    fn send_terms(&self, msgs: &[(usize, GradientTerms)]) -> Result<(), Abort> {
+        for (t, m) in msgs {
+            if let Some(p) = &self.to_pubs[*t] {
+                p.publish(m.clone())?;
+            }
+        }
+        Ok(())
+    }
+
     /// Sends my terms of the tick in progress again once [`Self::resend_after`] has passed
     /// since the last send. Returns how long until the next resend is due.
     fn resend_due(&mut self, o: &mut Outstanding) -> Result<Duration, Abort> {
         let after = self.resend_after();
         if o.sent_at.elapsed() >= after {
-            for (t, m) in &o.msgs {
-                if let Some(p) = &self.to_pubs[*t] {
-                    p.publish(m.clone())?;
-                }
-            }
+            self.send_terms(&o.msgs)?;
             self.terms_resent += o.msgs.len() as u64;
             o.sent_at = Instant::now();
         }
@@ -881,9 +888,8 @@ impl AgentNode {
                 }
             }
             let mut wait = Duration::from_millis(100);
-            if let Some(mut o) = outstanding.take() {
-                wait = wait.min(self.resend_due(&mut o)?);
-                outstanding = Some(o);
+            if let Some(o) = outstanding.as_mut() {
+                wait = wait.min(self.resend_due(o)?);
             }
             self.sh.wait(wait)?;
         }
@@ -938,12 +944,12 @@ impl AgentNode {
 
     /// The answer of every sender of a lockstep tick that came from its controller (as the
     /// tick's states name it), and the senders still missing.
-    fn answers(
+    fn answers<'a>(
         &self,
         senders: &[AgentId],
         st: &[Option<StateMsg>],
-        got: Option<&Received>,
-    ) -> (Vec<GradientTerms>, Vec<AgentId>) {
+        got: Option<&'a Received>,
+    ) -> (Vec<&'a GradientTerms>, Vec<AgentId>) {
         let mut answers = Vec::new();
         let mut missing = Vec::new();
         for id in senders {
@@ -954,7 +960,7 @@ impl AgentNode {
                     .find(|(w, _)| c == GuidPrefix::default() || *w == c)
             });
             match from_controller {
-                Some((_, m)) => answers.push(m.clone()),
+                Some((_, m)) => answers.push(m),
                 None => missing.push(*id),
             }
         }
@@ -971,7 +977,7 @@ impl AgentNode {
         got: Option<&Received>,
         own: &[GradientTerm],
         failed: bool,
-        answers: &[GradientTerms],
+        answers: &[&GradientTerms],
         missing: &[AgentId],
         lap: &mut Instant,
     ) -> Result<(), Abort> {
