@@ -44,10 +44,13 @@ fn now_ms(s: &State) -> u64 {
     s.t0.elapsed().as_millis() as u64
 }
 
-/// Records progress of the main thread.
+/// Records progress of the main thread. Called by every [`crate::Shell::wait`], so once
+/// the watchdog is disarmed it is one atomic load (no clock read on the tick loop).
 pub fn beat() {
     let s = state();
-    s.beat_ms.store(now_ms(s), Ordering::Relaxed);
+    if s.armed.load(Ordering::Relaxed) {
+        s.beat_ms.store(now_ms(s), Ordering::Relaxed);
+    }
 }
 
 /// Stops watching (the node has created all its endpoints). The thread ends within a period.
@@ -64,7 +67,7 @@ pub fn armed() -> bool {
 /// the last beat is older than `stall`, and then calls `on_stall` with the time since it.
 pub fn arm(stall: Duration, period: Duration, on_stall: fn(Duration)) {
     let s = state();
-    beat();
+    s.beat_ms.store(now_ms(s), Ordering::Relaxed);
     if s.armed.swap(true, Ordering::Relaxed) {
         return;
     }
