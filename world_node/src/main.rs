@@ -848,8 +848,8 @@ impl WorldNode {
                 if !self.sh.is_gone(&p) && self.roster.note_other_writer(i, p, k) {
                     error!(
                         "/world: two processes claim /agent_{id}: participant {} writes its wrench topic beside its controller {}; only the controller's u is used",
-                        roster::hex(&p),
-                        roster::hex(&self.roster.controller(i))
+                        ros_shell::hex(&p),
+                        ros_shell::hex(&self.roster.controller(i))
                     );
                 }
             }
@@ -887,8 +887,8 @@ impl WorldNode {
                         error!(
                             "/world: two processes claim /agent_{}: participant {} is not its controller {}; its wrenches are dropped (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
                             self.ids[i],
-                            roster::hex(&writer),
-                            roster::hex(&self.roster.controller(i)),
+                            ros_shell::hex(&writer),
+                            ros_shell::hex(&self.roster.controller(i)),
                             self.sh.domain_id()
                         );
                     }

@@ -17,7 +17,7 @@
 use formation_core::summary::{AgentCount, Duplicate, FaultEvent, Faults};
 use formation_core::AgentId;
 use nalgebra::Vector6;
-use ros_shell::GuidPrefix;
+use ros_shell::{hex, GuidPrefix};
 use std::collections::BTreeSet;
 use std::ops::RangeInclusive;
 
@@ -101,8 +101,6 @@ pub struct Roster {
     rejected: [u64; 6],
     faults: Faults,
 }
-
-pub use ros_shell::hex;
 
 impl Roster {
     /// Every agent active, no controller known yet.
