@@ -396,18 +396,8 @@ struct Ended {
 
 impl Run {
     /// Starts `world_node` on `world_host` and each `(host, id)` agent; `extra` goes to every
-    /// node (`--clock realtime`, `--tick-timeout 2`).
-    fn start(
-        world_host: &Host,
-        agents: &[(&Host, u32)],
-        scenario: &Path,
-        out: &Path,
-        extra: &[&str],
-    ) -> Run {
-        Run::start_with(world_host, agents, scenario, out, extra, &[])
-    }
-
-    /// [`Run::start`] with `world_extra` for the world only (`--max-u-age 1`).
+    /// node (`--clock realtime`, `--tick-timeout 2`), `world_extra` to the world only
+    /// (`--max-u-age 1`).
     fn start_with(
         world_host: &Host,
         agents: &[(&Host, u32)],
@@ -907,13 +897,25 @@ fn three_host_lan() -> Lan {
 }
 
 fn start_on_lan(lan: &Lan, scenario: &Path, out: &Path, extra: &[&str]) -> Run {
+    start_on_lan_with(lan, scenario, out, extra, &[])
+}
+
+/// [`start_on_lan`] with `world_extra` for the world only.
+fn start_on_lan_with(
+    lan: &Lan,
+    scenario: &Path,
+    out: &Path,
+    extra: &[&str],
+    world_extra: &[String],
+) -> Run {
     let h = &lan.hosts;
-    Run::start(
+    Run::start_with(
         &h[0],
         &[(&h[1], 1), (&h[1], 2), (&h[2], 3), (&h[2], 4)],
         scenario,
         out,
         extra,
+        world_extra,
     )
 }
 
@@ -993,10 +995,8 @@ fn lockstep_agents_of_a_host_cut_off_longer_than_the_tick_timeout_are_held_and_r
     let out = scratch("faults-lan-lockstep-lost");
     // With 3-4 lost the world steps agents 1-2 alone, ~2600 ticks/s here: held to 500
     // ticks/s, the run is still going when the cable comes back, whatever the machine.
-    let h = &lan.hosts;
-    let mut run = Run::start_with(
-        &h[0],
-        &[(&h[1], 1), (&h[1], 2), (&h[2], 3), (&h[2], 4)],
+    let mut run = start_on_lan_with(
+        &lan,
         &scenario,
         &out,
         &["--tick-timeout", "1"],

@@ -104,6 +104,13 @@ fn launcher_params_reach_the_nodes_and_take_effect() {
         world.contains(" /tf, 61 /world/markers, 301 /diagnostics"),
         "{world}"
     );
+    let tf: u64 = world
+        .split(" /tf, 61 /world/markers")
+        .next()
+        .and_then(|head| head.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no /tf count in {world}"));
+    assert!((1..=3001).contains(&tf), "{tf} /tf messages for 3001 ticks");
     let agent = std::fs::read_to_string(out.join("logs/agent_2.log")).unwrap();
     assert!(
         agent.contains("/agent_2: parameter tick_timeout = 5.0 (-p)"),
