@@ -90,7 +90,13 @@ kill $R; wait
     assert!(dups.contains(&2) && dups.contains(&3), "{f}");
     assert!(f["lost"].as_array().unwrap().is_empty(), "{f}");
     let world = std::fs::read_to_string(dir.join("world.log")).unwrap();
-    assert!(world.contains("two processes claim /agent_2"), "{world}");
+    // Each claimed agent is named, not only the first one.
+    for id in [2, 3] {
+        assert!(
+            world.contains(&format!("two processes claim /agent_{id}")),
+            "{world}"
+        );
+    }
     for id in 1..=4 {
         let c = inbox(&dir, id);
         // The forged /world/states (a second "world").

@@ -879,11 +879,14 @@ impl WorldNode {
                     rec.wrench(i, &m);
                 }
                 let tick = self.clock.tick_of(m.header.stamp);
+                let known = self.roster.duplicates();
                 let offer = self
                     .roster
                     .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
-                if let Offer::Dropped(r) = &offer {
-                    if *r == roster::Reject::ForeignWriter && self.roster.rejected(*r) == 1 {
+                if let Offer::Dropped(roster::Reject::ForeignWriter) = &offer {
+                    // Named once per agent and process, not once per run: a rogue may claim
+                    // several agents.
+                    if self.roster.duplicates() > known {
                         error!(
                             "/world: two processes claim /agent_{}: participant {} is not its controller {}; its wrenches are dropped (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
                             self.ids[i],

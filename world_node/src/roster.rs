@@ -245,6 +245,12 @@ impl Roster {
         true
     }
 
+    /// How many (agent, other process) pairs have been seen so far: grows by one each time a
+    /// new process claims an agent (the world names each one once).
+    pub fn duplicates(&self) -> usize {
+        self.faults.duplicate_controllers.len()
+    }
+
     fn value_ok(&self, u: &Vector6<f64>) -> Result<(), Reject> {
         if u.iter().any(|x| !x.is_finite()) {
             Err(Reject::NonFinite)
