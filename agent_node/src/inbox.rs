@@ -28,7 +28,8 @@ pub struct Counters {
     pub non_finite_states: u64,
     /// States not one per agent in order; terms from an unknown source or not addressed to me.
     pub unknown_id: u64,
-    /// Samples of a tick this agent has already finished.
+    /// Samples of a tick older than the one this agent answered last (copies of that one,
+    /// sent again, do not count).
     pub stale: u64,
     /// Gradient terms from a process other than the source agent's controller.
     pub foreign_terms: u64,

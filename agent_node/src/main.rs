@@ -21,7 +21,7 @@ use formation_msgs::formation_msgs::{
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
 use inbox::Inbox;
-use log::{error, info, warn};
+use log::{debug, error, info, warn};
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
@@ -190,8 +190,15 @@ struct AgentNode {
     phases: Phases,
     /// Terms messages sent again because their tick did not advance (lockstep).
     terms_resent: u64,
-    /// Running mean of a lockstep cycle: my terms sent -> the next tick's states [s].
-    cycle_s: f64,
+    /// My last u (lockstep): sent again when the world sends the states of that tick again.
+    last_u: Option<WrenchStamped>,
+    /// u messages sent again.
+    u_resent: u64,
+    /// Lines to other agents opened during the run (they came near, [`AgentNode::open_lines`]).
+    lines_opened: u64,
+    /// When my samples of a stalled lockstep tick go again (cycle: my terms sent -> the next
+    /// tick's states).
+    resend: nd::Resend,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -235,8 +242,8 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     match result {
         Ok(End::Done) => {
             info!(
-                "{}: done after tick {}; fail-safe wrench on {} ticks; {} terms messages sent again",
-                node.name, node.last_tick, node.fail_safe_ticks, node.terms_resent
+                "{}: done after tick {}; fail-safe wrench on {} ticks; {} terms and {} u messages sent again; {} lines opened during the run",
+                node.name, node.last_tick, node.fail_safe_ticks, node.terms_resent, node.u_resent, node.lines_opened
             );
             node.publish_status(NodeStatus::DONE, node.last_tick, "done");
             node.linger();
@@ -274,17 +281,8 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     }
 }
 
-/// The shortest wait before a lockstep agent sends its terms of a tick again.
-const RESEND_MIN: Duration = Duration::from_millis(10);
-/// The wait before it sends its terms of the first tick again (no cycle measured yet).
-const RESEND_FIRST: Duration = Duration::from_millis(100);
-/// The longest wait before it sends them again: over a lossy link the reliable topics'
-/// repairs make cycles of a second and more, and four of those would let a lost term hold
-/// its tick for seconds (once past `--tick-timeout`, 10 s).
-const RESEND_MAX: Duration = Duration::from_millis(250);
-
 /// My terms of the lockstep tick in progress, sent again while that tick does not advance:
-/// `incoming_terms` is best-effort ([`qos::terms`]), and a lost sample would otherwise hold
+/// `incoming_terms` is best-effort ([`qos::best_effort`]), and a lost sample would otherwise hold
 /// the tick until `--tick-timeout`. A receiver that already has them drops the copy.
 struct Outstanding {
     tick: u64,
@@ -327,16 +325,18 @@ impl AgentNode {
         let terms_pub = sh.publisher(&agent_topic(me, names::GRADIENT_TERMS), qos::control())?;
         let wrench_pub = sh.publisher(&agent_topic(me, names::WRENCH), qos::control())?;
         let status_pub = sh.publisher(&agent_topic(me, names::STATUS), qos::control())?;
-        let states_sub = sh.subscription(names::WORLD_STATES, qos::control())?;
-        let mut to_pubs = Vec::new();
-        for &id in &ids {
-            to_pubs.push(if id == me {
-                None
-            } else {
-                Some(sh.publisher(&agent_topic(id, names::INCOMING_TERMS), qos::terms())?)
-            });
+        // Best-effort reader of a reliable writer: no ACKNACK per tick (qos::best_effort).
+        let states_sub = sh.subscription(names::WORLD_STATES, qos::best_effort())?;
+        // Lines to the agents near me now; the others' open when they come near.
+        let mut to_pubs: Vec<Option<Pub<GradientTerms>>> = ids.iter().map(|_| None).collect();
+        for t in nd::contacts(&s, idx, &nd::initial_observations(&s)) {
+            to_pubs[t] = Some(sh.publisher(
+                &agent_topic(ids[t], names::INCOMING_TERMS),
+                qos::best_effort(),
+            )?);
         }
-        let incoming = sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::terms())?;
+        let incoming =
+            sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::best_effort())?;
         let others: Vec<AgentId> = ids.iter().copied().filter(|&id| id != me).collect();
         let world_status = sh.subscription(names::WORLD_STATUS, qos::control())?;
         Ok(AgentNode {
@@ -364,7 +364,10 @@ impl AgentNode {
             overdue: Default::default(),
             phases: Phases::new(&["wait_states", "terms", "wait_terms", "u"]),
             terms_resent: 0,
-            cycle_s: 0.0,
+            lines_opened: 0,
+            last_u: None,
+            u_resent: 0,
+            resend: nd::Resend::default(),
         })
     }
 
@@ -490,10 +493,15 @@ impl AgentNode {
                 missing.push(format!("reader of {t}"));
             }
         }
+        // The agents that keep a line to me from the start (the others open theirs later).
+        let obs0 = nd::initial_observations(&self.s);
+        let lines = (0..n)
+            .filter(|&j| j != self.idx && nd::contacts(&self.s, j, &obs0).contains(&self.idx))
+            .count();
         let t = r(agent_topic(self.me, names::INCOMING_TERMS));
         let c = d.writer_count(&t);
-        if c < n - 1 {
-            missing.push(format!("writers of {t}: {c} of {}", n - 1));
+        if c < lines {
+            missing.push(format!("writers of {t}: {c} of {lines}"));
         }
         for leaf in [names::WRENCH, names::STATUS] {
             let t = r(agent_topic(self.me, leaf));
@@ -553,7 +561,7 @@ impl AgentNode {
     /// of them on my `gradient_terms` for tools (`--inject-fault nan-terms@k` corrupts them).
     /// Returns what went to each target, to send again if needed.
     fn publish_terms(
-        &self,
+        &mut self,
         k: u64,
         own: &[GradientTerm],
         obs: &[Observation],
@@ -572,11 +580,9 @@ impl AgentNode {
         if corrupt {
             warn!("{}: tick {k}: injecting NaN gradient terms", self.name);
         }
+        self.open_lines(k, obs)?;
         let mut sent = Vec::new();
         for t in nd::audience(&self.s, self.idx, obs) {
-            if self.to_pubs[t].is_none() {
-                continue;
-            }
             let target = self.ids[t];
             let mine: Vec<GradientTerm> =
                 own.iter().filter(|x| x.target == target).copied().collect();
@@ -595,15 +601,20 @@ impl AgentNode {
         Ok(sent)
     }
 
-    /// How long my terms of a lockstep tick may go unanswered (the tick does not advance)
-    /// before I send them again: four mean cycles, so that a busy machine's ordinary waits do
-    /// not double the traffic, within [`RESEND_MIN`]..=[`RESEND_MAX`].
-    fn resend_after(&self) -> Duration {
-        if self.cycle_s == 0.0 {
-            // Tick 0: no cycle measured yet, and its wait includes the world's start.
-            return RESEND_FIRST;
+    /// Opens a line (a writer on its `incoming_terms`) to every agent that has come near
+    /// ([`nd::contacts`]) and has none yet. Discovery matches it within milliseconds, long
+    /// before the agent is sensed; a term sent before the match is lost and sent again (the
+    /// topic is best-effort, lockstep resends, realtime sends every tick).
+    fn open_lines(&mut self, k: u64, obs: &[Observation]) -> Result<(), Abort> {
+        for t in nd::contacts(&self.s, self.idx, obs) {
+            if self.to_pubs[t].is_none() {
+                let topic = agent_topic(self.ids[t], names::INCOMING_TERMS);
+                self.to_pubs[t] = Some(self.sh.publisher(&topic, qos::best_effort())?);
+                debug!("{}: tick {k}: line opened to {topic}", self.name);
+                self.lines_opened += 1;
+            }
         }
-        Duration::from_secs_f64(4.0 * self.cycle_s).clamp(RESEND_MIN, RESEND_MAX)
+        Ok(())
     }
 
     /// Each (target index, message) on that target's `incoming_terms`.
@@ -616,10 +627,10 @@ impl AgentNode {
         Ok(())
     }
 
-    /// Sends my terms of the tick in progress again once [`Self::resend_after`] has passed
+    /// Sends my terms of the tick in progress again once [`nd::Resend::after`] has passed
     /// since the last send. Returns how long until the next resend is due.
     fn resend_due(&mut self, o: &mut Outstanding) -> Result<Duration, Abort> {
-        let after = self.resend_after();
+        let after = self.resend.after();
         if o.sent_at.elapsed() >= after {
             self.send_terms(&o.msgs)?;
             self.terms_resent += o.msgs.len() as u64;
@@ -651,9 +662,20 @@ impl AgentNode {
             warn!("{}: tick {k}: injecting a corrupt u ({bad})", self.name);
             u[0] = bad;
         }
-        self.wrench_pub
-            .publish(nd::wrench_msg(&self.clock, k, &u))?;
+        let m = nd::wrench_msg(&self.clock, k, &u);
+        self.wrench_pub.publish(m.clone())?;
+        self.last_u = Some(m);
         self.last_tick = k;
+        Ok(())
+    }
+
+    /// The world sent the states of tick k again, a tick I have answered: my u may be what
+    /// was lost, so it goes again.
+    fn resend_u(&mut self, k: u64) -> Result<(), Abort> {
+        if let Some(m) = self.last_u.as_ref().filter(|_| self.last_tick == k) {
+            self.wrench_pub.publish(m.clone())?;
+            self.u_resent += 1;
+        }
         Ok(())
     }
 
@@ -749,6 +771,8 @@ impl AgentNode {
                 "inbox": c,
                 "fail_safe_ticks": self.fail_safe_ticks,
                 "terms_resent": self.terms_resent,
+                "u_resent": self.u_resent,
+                "lines_opened": self.lines_opened,
             }),
         );
     }
@@ -776,14 +800,21 @@ impl AgentNode {
             self.check_stop()?;
             let floor = k;
             let mut stale = 0;
+            let mut asked_again = None;
             self.read_states(|i, m| {
                 if m.tick >= floor {
                     let tick = m.tick;
                     states.entry(tick).or_insert_with(|| vec![None; n])[i] = Some(m);
+                } else if m.tick + 1 == floor {
+                    // The world sent the tick I answered last again: it still waits for a u.
+                    asked_again = Some(m.tick);
                 } else {
                     stale += 1;
                 }
             })?;
+            if let Some(t) = asked_again.filter(|_| matches!(phase, Phase::States)) {
+                self.resend_u(t)?;
+            }
             self.read_terms(|id, writer, m| {
                 if m.tick >= floor {
                     terms
@@ -792,7 +823,8 @@ impl AgentNode {
                         .entry(id)
                         .or_default()
                         .push((writer, m));
-                } else {
+                } else if m.tick + 1 < floor {
+                    // (Of the tick just answered: a copy its sender sent again, not stale.)
                     stale += 1;
                 }
             })?;
@@ -817,7 +849,9 @@ impl AgentNode {
                         };
                         k = kk;
                         if let Some(o) = outstanding.take_if(|o| o.tick < k) {
-                            self.note_cycle(o.first_sent.elapsed());
+                            if o.sent_at == o.first_sent {
+                                self.resend.note_cycle(o.first_sent.elapsed());
+                            }
                         }
                         if !started {
                             // The wait for the first states is start-up, not a tick's cost.
@@ -931,17 +965,6 @@ impl AgentNode {
         Ok(Some((phase, sent)))
     }
 
-    /// Folds one lockstep cycle (my terms sent -> the next tick's states) into the running
-    /// mean that sets [`Self::resend_after`].
-    fn note_cycle(&mut self, cycle: Duration) {
-        let c = cycle.as_secs_f64();
-        self.cycle_s = if self.cycle_s == 0.0 {
-            c
-        } else {
-            0.9 * self.cycle_s + 0.1 * c
-        };
-    }
-
     /// The answer of every sender of a lockstep tick that came from its controller (as the
     /// tick's states name it), and the senders still missing.
     fn answers<'a>(
@@ -1046,7 +1069,11 @@ impl AgentNode {
         loop {
             self.check_stop()?;
             let mut fresh_state = false;
+            let mut asked_again = None;
             self.read_states(|i, m| {
+                if latest[i].as_ref().is_some_and(|old| m.tick == old.tick) {
+                    asked_again = Some(m.tick);
+                }
                 if latest[i].as_ref().is_none_or(|old| m.tick >= old.tick) {
                     latest[i] = Some(m);
                     fresh_state = true;
@@ -1054,6 +1081,11 @@ impl AgentNode {
             })?;
             if fresh_state {
                 last_state = Instant::now();
+            }
+            // The world sends tick 0's states again until it has a u from everyone: mine may
+            // be what was lost.
+            if let Some(t) = asked_again.filter(|_| pending.is_none()) {
+                self.resend_u(t)?;
             }
             let mut got = Vec::new();
             self.read_terms(|id, writer, m| got.push((id, writer, m)))?;

@@ -84,18 +84,22 @@ pub mod qos {
         }
     }
 
-    /// `/agent_<i>/incoming_terms`: **best-effort, volatile, keep-last 16**.
+    /// **Best-effort, volatile, keep-last 16**: both ends of `/agent_<i>/incoming_terms`, and
+    /// the control loop's own readers of `/world/states` (the agents) and `/agent_<i>/wrench`
+    /// (the world). Those two topics keep their reliable writers ([`control`]), so that a
+    /// reliable reader (rclpy's default, the recorder) still gets every sample.
     ///
-    /// Terms are the bulk of a tick's samples (each agent sends one to every agent it senses),
-    /// and a reliable sample costs its reader an ACKNACK datagram back (RustDDS piggybacks a
+    /// A sample to a reliable reader costs an ACKNACK datagram back (RustDDS piggybacks a
     /// heartbeat that asks for one on every DATA), which wakes the writer's event loop in turn:
-    /// best-effort halves the datagrams of the terms. Measured side by side (`formation
-    /// bench`, lockstep, 32 agents): faster in 8 of 9 pairs, 33-62 -> 52-93 ticks/s on a busy
-    /// machine (docs/benchmarks.md). Lockstep does not rely on the transport for these: an
-    /// agent whose tick does not advance sends its terms of that tick again (the agent's
-    /// lockstep loop, `RESEND_MIN`), so a lost one costs a delay, never a different result.
-    /// Otherwise as [`control`].
-    pub const fn terms() -> QosProfile {
+    /// best-effort halves the datagrams of a tick. Measured side by side (`formation bench`,
+    /// lockstep; docs/benchmarks.md): best-effort terms were faster in 8 of 9 pairs at 32
+    /// agents, 33-62 -> 52-93 ticks/s on a busy machine. Lockstep does not rely on the
+    /// transport for these: an agent whose tick does not advance sends its terms of that tick
+    /// again (the agent's lockstep loop, `RESEND_MIN`); the world whose tick does not advance
+    /// sends the tick's states again, and an agent that gets the states of a tick it has
+    /// answered sends its u again. A lost sample costs a delay, never a different result.
+    /// Realtime uses the newest sample of each and never waits for an old one.
+    pub const fn best_effort() -> QosProfile {
         QosProfile {
             reliability: Reliability::BestEffort,
             durability: Durability::Volatile,

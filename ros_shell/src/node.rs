@@ -137,6 +137,76 @@ pub fn senders_to(s: &Scenario, me: usize, obs: &[Observation]) -> Vec<usize> {
         .collect()
 }
 
+/// When a lockstep node sends a tick's samples again while that tick does not advance (the
+/// best-effort topics, [`crate::qos::best_effort`]): four mean cycles, so that a busy
+/// machine's ordinary waits do not double the traffic, within [`Resend::MIN`]..=[`Resend::MAX`].
+#[derive(Debug, Clone, Default)]
+pub struct Resend {
+    /// Running mean of a lockstep cycle [s] (0: none measured yet).
+    cycle_s: f64,
+}
+
+impl Resend {
+    /// The shortest wait.
+    pub const MIN: std::time::Duration = std::time::Duration::from_millis(10);
+    /// The wait before the first tick's samples go again (no cycle measured yet; its wait
+    /// includes the start of the others).
+    pub const FIRST: std::time::Duration = std::time::Duration::from_millis(100);
+    /// The longest wait: over a lossy link the reliable topics' repairs make cycles of a
+    /// second and more, and four of those would let a lost sample hold its tick for seconds
+    /// (past `--tick-timeout`).
+    pub const MAX: std::time::Duration = std::time::Duration::from_millis(250);
+
+    /// Folds one measured cycle into the running mean. Only cycles that needed no resend
+    /// count: a resend's wait would otherwise lengthen the next one, and over a lossy link
+    /// every wait would grow to [`Resend::MAX`].
+    pub fn note_cycle(&mut self, cycle: std::time::Duration) {
+        let c = cycle.as_secs_f64();
+        self.cycle_s = if self.cycle_s == 0.0 {
+            c
+        } else {
+            0.9 * self.cycle_s + 0.1 * c
+        };
+    }
+
+    /// How long a tick's samples may go unanswered before they go again.
+    pub fn after(&self) -> std::time::Duration {
+        if self.cycle_s == 0.0 {
+            return Self::FIRST;
+        }
+        std::time::Duration::from_secs_f64(4.0 * self.cycle_s).clamp(Self::MIN, Self::MAX)
+    }
+}
+
+/// How far beyond its sensing radius agent j keeps a line open to another agent (a writer on
+/// that agent's `incoming_terms`), as a multiple of d_j. Opened ahead of need, discovery has
+/// matched the line by the time the first term goes out on it; opened only to agents that are
+/// near, a team of N does not announce N^2 endpoints at start-up (64 agents would announce
+/// ~4400, past the 4096 samples a RustDDS SEDP reader holds while it repairs a gap: the
+/// announcements lost there are never repaired, docs/distributed.md "Start-up at scale").
+pub const CONTACT_FACTOR: f64 = 1.5;
+
+/// The agents (indices, not j) within [`CONTACT_FACTOR`] x d_j of agent j: the ones it keeps a
+/// line to. A superset of [`audience`].
+pub fn contacts(s: &Scenario, j: usize, obs: &[Observation]) -> Vec<usize> {
+    let r = CONTACT_FACTOR * s.agents[j].sensing_radius;
+    let p = obs[j].x.fixed_rows::<3>(0);
+    (0..s.agents.len())
+        .filter(|&t| t != j && (obs[t].x.fixed_rows::<3>(0) - p).norm_squared() < r * r)
+        .collect()
+}
+
+/// Every agent's observation at t = 0 (`s.agents` order), from the scenario.
+pub fn initial_observations(s: &Scenario) -> Vec<Observation> {
+    s.agents
+        .iter()
+        .map(|a| Observation {
+            id: a.id,
+            x: AgentState::at_rest(a.p0, a.q0).x,
+        })
+        .collect()
+}
+
 /// The observation an agent makes of a state message.
 pub fn observation_of(m: &fm::AgentState) -> Observation {
     Observation {
@@ -324,4 +394,51 @@ pub fn apply_overrides(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_core::generate;
+
+    #[test]
+    fn resend_waits_four_mean_cycles_within_its_bounds() {
+        use std::time::Duration;
+        let mut r = Resend::default();
+        assert_eq!(r.after(), Resend::FIRST);
+        r.note_cycle(Duration::from_millis(5));
+        assert_eq!(r.after(), Duration::from_millis(20));
+        r.note_cycle(Duration::from_millis(15)); // mean 6 ms
+        assert!((r.after().as_secs_f64() - 0.024).abs() < 1e-9);
+        r.note_cycle(Duration::from_secs(100));
+        assert_eq!(r.after(), Resend::MAX);
+        let mut fast = Resend::default();
+        fast.note_cycle(Duration::from_micros(100));
+        assert_eq!(fast.after(), Resend::MIN);
+    }
+
+    #[test]
+    fn contacts_hold_the_audience_and_keep_a_big_team_from_announcing_n_squared_lines() {
+        let s = generate::lattice(64, 1);
+        let obs = initial_observations(&s);
+        let mut lines = 0;
+        for j in 0..s.agents.len() {
+            let c = contacts(&s, j, &obs);
+            assert!(!c.contains(&j));
+            for t in audience(&s, j, &obs) {
+                assert!(c.contains(&t), "agent {j} senses {t} without a line to it");
+            }
+            lines += c.len();
+        }
+        // 64 x 63 = 4032 lines if every agent had one to every other.
+        assert!(lines < 64 * 63 / 2, "{lines} lines");
+        // An agent far away gets no line, one within 1.5 d_j does.
+        let mut far = obs.clone();
+        far[1].x[0] = far[0].x[0] + 1.49 * s.agents[0].sensing_radius;
+        far[1].x[1] = far[0].x[1];
+        far[1].x[2] = far[0].x[2];
+        assert!(contacts(&s, 0, &far).contains(&1));
+        far[1].x[0] = far[0].x[0] + 1.51 * s.agents[0].sensing_radius;
+        assert!(!contacts(&s, 0, &far).contains(&1));
+    }
 }

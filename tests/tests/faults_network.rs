@@ -858,12 +858,12 @@ fn realtime_paper_holds_every_spec_with_5pct_loss_and_5ms_delay_from_the_start()
 #[test]
 fn lockstep_over_a_lossy_wire_is_bit_identical_to_simulate() {
     let _cpu = cpu();
-    // Each lost state or wrench stalls its tick until the writer's next periodic heartbeat
-    // (RustDDS: up to 1 s; a lost term only until its agent sends it again), ~0.4 s per tick
-    // at 5% loss: 20 ticks (the steepest part of the run, u up to 8.5e3 N) keep this to ~8 s.
+    // A lost sample stalls its tick until its sender sends it again (four clean cycles, at
+    // least 10 ms: docs/distributed.md, "Protocol"): 20 ticks took 0.7-1.7 s at 5% loss. 50
+    // ticks (the steepest part of the run, u up to 8.5e3 N) keep this to a few seconds.
     let dir = scratch("faults-lockstep-lossy-in");
-    let scenario = paper_with_t_final(&dir, 0.2);
-    let sim = simulate(&scenario, "paper0.2");
+    let scenario = paper_with_t_final(&dir, 0.5);
+    let sim = simulate(&scenario, "paper0.5");
     let imp = Impairment {
         loss: 0.05,
         delay: Duration::ZERO,

@@ -150,6 +150,15 @@ struct WorldNode {
     phases: Phases,
     /// Rejected wrenches logged so far (the log is rate-limited).
     warned_rejects: u64,
+    /// The last `/world/states` sample, sent again while its lockstep tick does not advance
+    /// (the agents read it best-effort, [`qos::best_effort`]).
+    last_states: Option<AgentStates>,
+    /// When that happens (cycle: states out -> every u in).
+    resend: nd::Resend,
+    /// `/world/states` samples sent again.
+    states_resent: u64,
+    /// Per agent, the (writer, tick) of the last wrench recorded (`--record`).
+    recorded: Vec<(GuidPrefix, Option<u64>)>,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -217,6 +226,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 &node.phases,
                 serde_json::json!({
                     "rejected_wrenches": node.roster.rejected_total(),
+                    "states_resent": node.states_resent,
                     "lost": summary.faults.as_ref().map_or(0, |f| f.lost.len()),
                 }),
             );
@@ -233,6 +243,13 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 1e3 / ticks_per_s,
                 summary.all_specs_held
             );
+            if node.states_resent > 0 {
+                info!(
+                    "/world: /world/states sent again {} times (a tick that did not advance within {} ms or more: a sample lost on the way, or a slow agent)",
+                    node.states_resent,
+                    nd::Resend::MIN.as_millis()
+                );
+            }
             {
                 let v = node.viz.borrow();
                 info!(
@@ -331,7 +348,8 @@ impl WorldNode {
         for &id in &ids {
             state_pubs.push(sh.publisher(&agent_topic(id, names::STATE), qos::control())?);
             odom_pubs.push(sh.publisher(&agent_topic(id, names::ODOM), qos::tools())?);
-            wrench_subs.push(sh.subscription(&agent_topic(id, names::WRENCH), qos::control())?);
+            // Best-effort reader of a reliable writer: no ACKNACK per u (qos::best_effort).
+            wrench_subs.push(sh.subscription(&agent_topic(id, names::WRENCH), qos::best_effort())?);
             status_subs.push(sh.subscription(&agent_topic(id, names::STATUS), qos::control())?);
         }
         let states_pub = sh.publisher(names::WORLD_STATES, qos::control())?;
@@ -369,6 +387,10 @@ impl WorldNode {
             listeners: Listeners::default(),
             phases: Phases::new(&["publish", "wait_u", "physics"]),
             warned_rejects: 0,
+            last_states: None,
+            resend: nd::Resend::default(),
+            states_resent: 0,
+            recorded: vec![(GuidPrefix::default(), None); n],
         })
     }
 
@@ -506,15 +528,18 @@ impl WorldNode {
 
     /// Logs a rejected wrench (the first 20, then every 1000th).
     fn log_reject(&mut self, i: usize, offer: &Offer, k: u64) {
+        let (unusable, r) = match offer {
+            Offer::Unusable(r) => (true, r),
+            Offer::Dropped(r) => (false, r),
+            _ => return,
+        };
         self.warned_rejects += 1;
         let n = self.warned_rejects;
         if n <= 20 || n.is_multiple_of(1000) {
-            let what = match offer {
-                Offer::Unusable(r) => {
-                    format!("unusable ({}): the body gets the fail-safe wrench", r.key())
-                }
-                Offer::Dropped(r) => format!("dropped ({})", r.key()),
-                _ => return,
+            let what = if unusable {
+                format!("unusable ({}): the body gets the fail-safe wrench", r.key())
+            } else {
+                format!("dropped ({})", r.key())
             };
             warn!(
                 "/world: tick {k}: a wrench for /agent_{} {what} [{n} rejected so far]",
@@ -662,11 +687,13 @@ impl WorldNode {
         // A copy for the per-agent topics only when someone reads or records them.
         let per_agent = rec.is_some() || heard[..n].iter().any(|h| *h);
         let for_tools = per_agent.then(|| states.clone());
-        self.states_pub.publish(AgentStates {
+        let m = AgentStates {
             header: ros_shell::header(stamp, "world"),
             tick: k,
             states,
-        })?;
+        };
+        self.states_pub.publish(m.clone())?;
+        self.last_states = Some(m);
         for (i, m) in for_tools.into_iter().flatten().enumerate() {
             if let Some(rec) = rec {
                 rec.put(&self.state_pubs[i].topic, &m, stamp);
@@ -768,7 +795,9 @@ impl WorldNode {
             } else {
                 tick_timeout
             } + Duration::from_secs(1);
-            let deadline = Instant::now() + timeout;
+            let sent = Instant::now();
+            let mut sent_at = sent;
+            let deadline = sent + timeout;
             u.iter_mut().for_each(|x| *x = None);
             revived.iter_mut().for_each(|x| *x = false);
             if last_scan.elapsed() > Duration::from_secs(2) {
@@ -784,7 +813,7 @@ impl WorldNode {
                         Offer::Accept(x) | Offer::Adopt(x) => u[i] = Some(Some(x)),
                         Offer::Unusable(_) => u[i] = Some(None),
                         Offer::Revive => revived[i] = true,
-                        Offer::Dropped(_) => {}
+                        Offer::Dropped(_) | Offer::Repeat => {}
                     },
                 )?;
                 if let Some(rec) = &self.rec {
@@ -807,8 +836,19 @@ impl WorldNode {
                     }
                     break;
                 }
-                self.sh
-                    .wait_until(deadline.min(Instant::now() + Duration::from_millis(100)))?;
+                if sent_at.elapsed() >= self.resend.after() {
+                    self.resend_states()?;
+                    sent_at = Instant::now();
+                }
+                let next = sent_at + self.resend.after();
+                self.sh.wait_until(
+                    deadline
+                        .min(next)
+                        .min(Instant::now() + Duration::from_millis(100)),
+                )?;
+            }
+            if sent_at == sent {
+                self.resend.note_cycle(sent.elapsed());
             }
             self.phases.lap(1, &mut lap);
             for (i, x) in u.iter().enumerate() {
@@ -834,6 +874,16 @@ impl WorldNode {
             w.step(&uu).map_err(|e| anyhow!("{e}"))?;
             self.phases.lap(2, &mut lap);
         }
+    }
+
+    /// Sends the tick's `/world/states` again: an agent that lost it gets it now, and one that
+    /// has answered the tick sends its u again (its u may be what was lost).
+    fn resend_states(&mut self) -> Result<(), Abort> {
+        if let Some(m) = &self.last_states {
+            self.states_pub.publish(m.clone())?;
+            self.states_resent += 1;
+        }
+        Ok(())
     }
 
     /// Looks in the DDS graph for a second live process writing an active agent's wrench topic
@@ -875,14 +925,17 @@ impl WorldNode {
         let k = w.tick();
         for i in 0..self.ids.len() {
             for (m, writer) in self.wrench_subs[i].take_all_from()? {
-                if let Some(rec) = &self.rec {
-                    rec.wrench(i, &m);
-                }
                 let tick = self.clock.tick_of(m.header.stamp);
                 let known = self.roster.duplicates();
                 let offer = self
                     .roster
                     .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
+                // The recording holds each u once: not the copies an agent sends again.
+                let copy = matches!(offer, Offer::Repeat) || self.recorded[i] == (writer, tick);
+                if let Some(rec) = self.rec.as_ref().filter(|_| !copy) {
+                    rec.wrench(i, &m);
+                    self.recorded[i] = (writer, tick);
+                }
                 if let Offer::Dropped(roster::Reject::ForeignWriter) = &offer {
                     // Named once per agent and process, not once per run: a rogue may claim
                     // several agents.
@@ -922,13 +975,19 @@ impl WorldNode {
         self.publish_tick(w)?;
         let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
         let mut last_new: Vec<Instant> = vec![Instant::now(); n];
-        // Wait for a first u from everyone.
+        // Wait for a first u from everyone; tick 0's states go again while it does not come
+        // (a lost state or u; the agents read both best-effort).
         let deadline = Instant::now() + startup_timeout;
+        let mut sent_at = Instant::now();
         loop {
             self.check_stop()?;
             self.take_latest(w, &mut u, &mut last_new)?;
             if u.iter().all(Option::is_some) {
                 break;
+            }
+            if sent_at.elapsed() >= self.resend.after() {
+                self.resend_states()?;
+                sent_at = Instant::now();
             }
             self.poll_agent_status_or_abort()?;
             self.check_lost("before the first tick")?;

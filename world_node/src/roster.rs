@@ -83,6 +83,10 @@ pub enum Offer {
     Unusable(Reject),
     /// Dropped without effect (another process, a wrong tick).
     Dropped(Reject),
+    /// From the controller, for the tick just before the ones usable now: the copy of a u
+    /// already used, sent again because the world sent that tick's states again (lockstep,
+    /// `qos::best_effort`). Dropped, and not a rejection.
+    Repeat,
 }
 
 struct Slot {
@@ -160,7 +164,7 @@ impl Roster {
         let verdict = self.judge(i, writer, tick, want, &u, now);
         match &verdict {
             Offer::Dropped(r) | Offer::Unusable(r) => self.rejected[r.index()] += 1,
-            Offer::Adopt(_) | Offer::Accept(_) | Offer::Revive => {}
+            Offer::Adopt(_) | Offer::Accept(_) | Offer::Revive | Offer::Repeat => {}
         }
         verdict
     }
@@ -214,6 +218,9 @@ impl Roster {
                 });
             }
             return Offer::Dropped(Reject::ForeignWriter);
+        }
+        if tick + 1 == *want.start() {
+            return Offer::Repeat;
         }
         if tick < *want.start() {
             return Offer::Dropped(Reject::StaleTick);
@@ -380,9 +387,11 @@ mod tests {
             Offer::Accept(u(1000.0))
         );
         assert_eq!(
-            r.offer(0, A, Some(2), 3..=3, u(1.0), 3),
+            r.offer(0, A, Some(1), 3..=3, u(1.0), 3),
             Offer::Dropped(Reject::StaleTick)
         );
+        // The u of the tick before, sent again: a copy, not a rejection.
+        assert_eq!(r.offer(0, A, Some(2), 3..=3, u(1.0), 3), Offer::Repeat);
         assert_eq!(
             r.offer(0, A, Some(9), 3..=3, u(1.0), 3),
             Offer::Dropped(Reject::FutureTick)
