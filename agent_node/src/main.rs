@@ -190,7 +190,8 @@ struct AgentNode {
     phases: Phases,
     /// Terms messages sent again because their tick did not advance (lockstep).
     terms_resent: u64,
-    /// My last u (lockstep): sent again when the world sends the states of that tick again.
+    /// My last u: sent again when the world sends the states of that tick again (a lockstep
+    /// tick that stalls, or the realtime start).
     last_u: Option<WrenchStamped>,
     /// u messages sent again.
     u_resent: u64,
