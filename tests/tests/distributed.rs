@@ -6,6 +6,8 @@
 //! * a second scenario (five heterogeneous bodies) likewise;
 //! * a lockstep run reproduces `formation simulate` (in-process, no middleware) bit for bit:
 //!   trajectory.csv is byte-identical, every state, gamma, beta, u and margin of every tick;
+//! * agents that meet only during the run open their lines (writers on each other's
+//!   `incoming_terms`) then, and the run is still bit-identical to the simulator;
 //! * the paper's scenario in realtime at 100 Hz converges.
 
 use formation_tests::*;
@@ -40,6 +42,7 @@ fn lockstep_run(name: &str, cell: &'static OnceLock<PathBuf>) -> PathBuf {
 
 static PAPER: OnceLock<PathBuf> = OnceLock::new();
 static HETERO: OnceLock<PathBuf> = OnceLock::new();
+static APPROACH: OnceLock<PathBuf> = OnceLock::new();
 
 fn simulate(name: &str) -> PathBuf {
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
@@ -119,6 +122,48 @@ fn lockstep_heterogeneous_converges_and_reproduces_the_simulator() {
     assert_converged(&s, 1e-3);
     let sim = simulate("heterogeneous");
     assert_same_trajectory(&out, &sim);
+}
+
+/// The `extra` object of the `STATS` line an agent printed at the end.
+fn agent_stats(out: &std::path::Path, id: u32) -> serde_json::Value {
+    let log = std::fs::read_to_string(out.join(format!("logs/agent_{id}.log"))).unwrap();
+    let line = log
+        .lines()
+        .find_map(|l| l.strip_prefix("STATS "))
+        .unwrap_or_else(|| panic!("no STATS line in agent_{id}.log:\n{log}"));
+    serde_json::from_str::<serde_json::Value>(line).unwrap()["extra"].clone()
+}
+
+#[test]
+fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
+    // config/approach.yaml: agents 1 and 3 start beyond each other's contact distance (1.5 d =
+    // 7.5 m: no line between them at start-up) and come within sensing range (5 m) during the
+    // run, so each opens its line to the other mid-run and their terms travel on it.
+    let out = lockstep_run("approach", &APPROACH);
+    assert_converged(&summary(&out), 1e-3);
+    let sim = simulate("approach");
+    assert_same_trajectory(&out, &sim);
+    for (id, lines) in [(1, 1), (2, 0), (3, 1)] {
+        assert_eq!(agent_stats(&out, id)["lines_opened"], lines, "agent {id}");
+    }
+    // The scenario does what it is for: 1 and 3 start out of reach and end up sensing each other.
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut rows = traj.lines();
+    let head: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (p1, p3) = (col("a1_px"), col("a3_px"));
+    let dist: Vec<f64> = rows
+        .map(|r| {
+            let v: Vec<&str> = r.split(',').collect();
+            let at = |i: usize| v[i].parse::<f64>().unwrap();
+            (0..3)
+                .map(|c| (at(p1 + c) - at(p3 + c)).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    assert!(dist[0] > 7.5, "start {}", dist[0]);
+    assert!(dist.iter().any(|d| *d < 5.0), "never within 5 m");
 }
 
 #[test]
