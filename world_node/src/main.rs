@@ -976,7 +976,7 @@ impl WorldNode {
         let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
         let mut last_new: Vec<Instant> = vec![Instant::now(); n];
         // Wait for a first u from everyone; tick 0's states go again while it does not come
-        // (a lost state or u; the agents read both best-effort).
+        // (a lost state or u: the loop reads both best-effort).
         let deadline = Instant::now() + startup_timeout;
         let mut sent_at = Instant::now();
         loop {
