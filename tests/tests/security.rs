@@ -16,7 +16,7 @@
 //! `--features ros_shell/security`).
 
 use formation_tests::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
@@ -157,38 +157,31 @@ fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent
     let own_ca = dir.join("intruder_keystore");
     make_keystore("2", &own_ca);
     grant_everything(&own_ca, "agent_2");
-    let out = dir.join("out");
-    std::fs::create_dir_all(&out).unwrap();
-    let script = format!(
-        r#"K="{ks}"; K2="{k2}"; S="{sc}"; O="{out}"
-export ROS_SECURITY_ENABLE=true ROS_SECURITY_KEYSTORE="$K" ROS_SECURITY_STRATEGY=Enforce
-unset ROS_SECURITY_ENCLAVE RUST_LOG
-for id in 1 2 3 4; do "$B/agent_node" --scenario "$S" --id $id 2>"$O/agent_$id.log" & eval "A$id=\$!"; done
-"$B/world_node" --scenario "$S" --out "$O" >"$O/world.out" 2>"$O/world.log" & W=$!
-# No credentials at all.
-env -u ROS_SECURITY_ENABLE -u ROS_SECURITY_KEYSTORE "$B/rogue" wrench:2:nan 2>"$O/rogue_plain.log" & R1=$!
-# Credentials from a CA of its own.
-ROS_SECURITY_KEYSTORE="$K2" ROS_SECURITY_ENCLAVE=/agent_2 "$B/rogue" wrench:2:nan 2>"$O/rogue_own_ca.log" & R2=$!
-# A valid certificate of the scenario, agent 1's.
-ROS_SECURITY_ENCLAVE=/agent_1 "$B/rogue" wrench:2:nan 2>"$O/rogue_agent_1.log"; echo "rogue_agent_1_exit=$?"
-wait $W; echo "world_exit=$?"
-for id in 1 2 3 4; do eval "wait \$A$id"; echo "agent_${{id}}_exit=$?"; done
-kill -TERM $R1 $R2
-wait $R1; echo "rogue_plain_exit=$?"
-wait $R2; echo "rogue_own_ca_exit=$?"
-"#,
-        ks = ks.display(),
-        k2 = own_ca.display(),
-        sc = config("paper.yaml").display(),
-        out = out.display()
-    );
-    let t_run = Instant::now();
-    let o = run_bounded(
-        &mut netns_script(&script),
-        Duration::from_secs(240),
-        "secure run",
-    );
-    let run_s = t_run.elapsed().as_secs_f64();
+    // RustDDS gives up an authentication handshake after 10 resends (docs/security.md), and
+    // now and then two of the run's own participants never authenticate each other: every
+    // process starts, and the start-up times out naming the endpoints of that pair (about 1
+    // start in 10 on this 2-core machine, more under load). That run then proves nothing
+    // about this test's claims, so it is run again, at most twice more, with a WARNING that
+    // says so; a run that fails any other way fails the test, and every assertion below
+    // applies to the last run.
+    let mut attempt = 0;
+    let (o, out, run_s) = loop {
+        attempt += 1;
+        let (o, out, run_s) = secure_run(&dir.join(format!("out{attempt}")), &ks, &own_ca);
+        let world = read(&out, "world.log");
+        let pair_never_met = !String::from_utf8_lossy(&o.stdout).contains("world_exit=0")
+            && world.contains("start-up timed out");
+        if pair_never_met && attempt < 3 {
+            let waits: Vec<&str> = world.lines().filter(|l| l.contains("timed out")).collect();
+            eprintln!(
+                "WARNING: secure run {attempt}: two participants never authenticated each other \
+                 (RustDDS gives a handshake up after 10 resends); running it again:\n{}",
+                waits.join("\n")
+            );
+            continue;
+        }
+        break (o, out, run_s);
+    };
     let world = read(&out, "world.log");
     let all = format!(
         "{}\n--- world.log\n{world}\n--- agent_2.log\n{}\n--- rogue_plain.log\n{}\n--- \
@@ -274,6 +267,43 @@ wait $R2; echo "rogue_own_ca_exit=$?"
         s["wall_s"],
         startup.trim()
     );
+}
+
+/// One secure paper run beside the three intruders, into `out`: (the script's output, `out`,
+/// wall time [s]).
+fn secure_run(out: &Path, ks: &Path, own_ca: &Path) -> (std::process::Output, PathBuf, f64) {
+    std::fs::create_dir_all(out).unwrap();
+    let script = format!(
+        r#"K="{ks}"; K2="{k2}"; S="{sc}"; O="{out}"
+export ROS_SECURITY_ENABLE=true ROS_SECURITY_KEYSTORE="$K" ROS_SECURITY_STRATEGY=Enforce
+unset ROS_SECURITY_ENCLAVE RUST_LOG
+for id in 1 2 3 4; do "$B/agent_node" --scenario "$S" --id $id 2>"$O/agent_$id.log" & eval "A$id=\$!"; done
+"$B/world_node" --scenario "$S" --out "$O" >"$O/world.out" 2>"$O/world.log" & W=$!
+# No credentials at all.
+env -u ROS_SECURITY_ENABLE -u ROS_SECURITY_KEYSTORE "$B/rogue" wrench:2:nan 2>"$O/rogue_plain.log" & R1=$!
+# Credentials from a CA of its own.
+ROS_SECURITY_KEYSTORE="$K2" ROS_SECURITY_ENCLAVE=/agent_2 "$B/rogue" wrench:2:nan 2>"$O/rogue_own_ca.log" & R2=$!
+# A valid certificate of the scenario, agent 1's.
+ROS_SECURITY_ENCLAVE=/agent_1 "$B/rogue" wrench:2:nan 2>"$O/rogue_agent_1.log"; echo "rogue_agent_1_exit=$?"
+wait $W; echo "world_exit=$?"
+for id in 1 2 3 4; do eval "wait \$A$id"; echo "agent_${{id}}_exit=$?"; done
+kill -TERM $R1 $R2
+wait $R1; echo "rogue_plain_exit=$?"
+wait $R2; echo "rogue_own_ca_exit=$?"
+"#,
+        ks = ks.display(),
+        k2 = own_ca.display(),
+        sc = config("paper.yaml").display(),
+        out = out.display()
+    );
+    let t_run = Instant::now();
+    let o = run_bounded(
+        &mut netns_script(&script),
+        Duration::from_secs(240),
+        "secure run",
+    );
+    let run_s = t_run.elapsed().as_secs_f64();
+    (o, out.to_path_buf(), run_s)
 }
 
 #[test]
