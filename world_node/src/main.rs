@@ -157,8 +157,6 @@ struct WorldNode {
     resend: nd::Resend,
     /// `/world/states` samples sent again.
     states_resent: u64,
-    /// Per agent, the (writer, tick) of the last wrench recorded (`--record`).
-    recorded: Vec<(GuidPrefix, Option<u64>)>,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -390,7 +388,6 @@ impl WorldNode {
             last_states: None,
             resend: nd::Resend::default(),
             states_resent: 0,
-            recorded: vec![(GuidPrefix::default(), None); n],
         })
     }
 
@@ -931,10 +928,8 @@ impl WorldNode {
                     .roster
                     .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
                 // The recording holds each u once: not the copies an agent sends again.
-                let copy = matches!(offer, Offer::Repeat) || self.recorded[i] == (writer, tick);
-                if let Some(rec) = self.rec.as_ref().filter(|_| !copy) {
+                if let Some(rec) = self.rec.as_ref().filter(|_| offer != Offer::Repeat) {
                     rec.wrench(i, &m);
-                    self.recorded[i] = (writer, tick);
                 }
                 if let Offer::Dropped(roster::Reject::ForeignWriter) = &offer {
                     // Named once per agent and process, not once per run: a rogue may claim

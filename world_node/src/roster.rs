@@ -83,9 +83,10 @@ pub enum Offer {
     Unusable(Reject),
     /// Dropped without effect (another process, a wrong tick).
     Dropped(Reject),
-    /// From the controller, for the tick just before the ones usable now: the copy of a u
-    /// already used, sent again because the world sent that tick's states again (lockstep,
-    /// `qos::best_effort`). Dropped, and not a rejection.
+    /// From the controller, a copy of an answer already taken: for the tick whose u was
+    /// accepted last, or the tick just before the ones usable now. Agents send their u again when the
+    /// world sends a tick's states again (lockstep, the realtime start; `qos::best_effort`).
+    /// Dropped, and neither a rejection nor a second answer (the recording keeps one).
     Repeat,
 }
 
@@ -96,6 +97,8 @@ struct Slot {
     fail_safe_ticks: u64,
     /// Other processes seen writing this agent's wrench (reported once each).
     others: BTreeSet<GuidPrefix>,
+    /// The tick of the last u accepted from the controller.
+    answered: Option<u64>,
 }
 
 /// The world's roster of agents.
@@ -118,6 +121,7 @@ impl Roster {
                     controller: None,
                     fail_safe_ticks: 0,
                     others: BTreeSet::new(),
+                    answered: None,
                 })
                 .collect(),
             max_wrench,
@@ -165,6 +169,9 @@ impl Roster {
         match &verdict {
             Offer::Dropped(r) | Offer::Unusable(r) => self.rejected[r.index()] += 1,
             Offer::Adopt(_) | Offer::Accept(_) | Offer::Revive | Offer::Repeat => {}
+        }
+        if matches!(verdict, Offer::Accept(_) | Offer::Adopt(_)) {
+            self.slots[i].answered = tick;
         }
         verdict
     }
@@ -219,7 +226,7 @@ impl Roster {
             }
             return Offer::Dropped(Reject::ForeignWriter);
         }
-        if tick + 1 == *want.start() {
+        if slot.answered == Some(tick) || tick + 1 == *want.start() {
             return Offer::Repeat;
         }
         if tick < *want.start() {
@@ -392,6 +399,8 @@ mod tests {
         );
         // The u of the tick before, sent again: a copy, not a rejection.
         assert_eq!(r.offer(0, A, Some(2), 3..=3, u(1.0), 3), Offer::Repeat);
+        // A copy of the answer of this tick, judged already: not a second answer.
+        assert_eq!(r.offer(0, A, Some(3), 3..=3, u(1.0), 3), Offer::Repeat);
         assert_eq!(
             r.offer(0, A, Some(9), 3..=3, u(1.0), 3),
             Offer::Dropped(Reject::FutureTick)
