@@ -195,6 +195,9 @@ struct AgentNode {
     last_u: Option<WrenchStamped>,
     /// u messages sent again.
     u_resent: u64,
+    /// How many agents keep a line to me from the start (the handshake waits for their
+    /// writers; the others open theirs when they come near).
+    lines_to_me: usize,
     /// Lines to other agents opened during the run (they came near, [`AgentNode::open_lines`]).
     lines_opened: u64,
     /// When my samples of a stalled lockstep tick go again (cycle: my terms sent -> the next
@@ -329,8 +332,12 @@ impl AgentNode {
         // Best-effort reader of a reliable writer: no ACKNACK per tick (qos::best_effort).
         let states_sub = sh.subscription(names::WORLD_STATES, qos::best_effort())?;
         // Lines to the agents near me now; the others' open when they come near.
+        let obs0 = nd::initial_observations(&s);
+        let lines_to_me = (0..ids.len())
+            .filter(|&j| j != idx && nd::contacts(&s, j, &obs0).contains(&idx))
+            .count();
         let mut to_pubs: Vec<Option<Pub<GradientTerms>>> = ids.iter().map(|_| None).collect();
-        for t in nd::contacts(&s, idx, &nd::initial_observations(&s)) {
+        for t in nd::contacts(&s, idx, &obs0) {
             to_pubs[t] = Some(sh.publisher(
                 &agent_topic(ids[t], names::INCOMING_TERMS),
                 qos::best_effort(),
@@ -365,6 +372,7 @@ impl AgentNode {
             overdue: Default::default(),
             phases: Phases::new(&["wait_states", "terms", "wait_terms", "u"]),
             terms_resent: 0,
+            lines_to_me,
             lines_opened: 0,
             last_u: None,
             u_resent: 0,
@@ -481,7 +489,6 @@ impl AgentNode {
 
     fn handshake_missing(&self) -> Vec<String> {
         let d = self.sh.discovery();
-        let n = self.ids.len();
         let mut missing = Vec::new();
         let r = |t: String| self.sh.resolve(&t);
         let t = r(names::WORLD_STATES.to_string());
@@ -494,15 +501,10 @@ impl AgentNode {
                 missing.push(format!("reader of {t}"));
             }
         }
-        // The agents that keep a line to me from the start (the others open theirs later).
-        let obs0 = nd::initial_observations(&self.s);
-        let lines = (0..n)
-            .filter(|&j| j != self.idx && nd::contacts(&self.s, j, &obs0).contains(&self.idx))
-            .count();
         let t = r(agent_topic(self.me, names::INCOMING_TERMS));
         let c = d.writer_count(&t);
-        if c < lines {
-            missing.push(format!("writers of {t}: {c} of {lines}"));
+        if c < self.lines_to_me {
+            missing.push(format!("writers of {t}: {c} of {}", self.lines_to_me));
         }
         for leaf in [names::WRENCH, names::STATUS] {
             let t = r(agent_topic(self.me, leaf));

@@ -833,11 +833,7 @@ impl WorldNode {
                     }
                     break;
                 }
-                if sent_at.elapsed() >= self.resend.after() {
-                    self.resend_states()?;
-                    sent_at = Instant::now();
-                }
-                let next = sent_at + self.resend.after();
+                let next = self.resend_states_due(&mut sent_at)?;
                 self.sh.wait_until(
                     deadline
                         .min(next)
@@ -873,14 +869,18 @@ impl WorldNode {
         }
     }
 
-    /// Sends the tick's `/world/states` again: an agent that lost it gets it now, and one that
-    /// has answered the tick sends its u again (its u may be what was lost).
-    fn resend_states(&mut self) -> Result<(), Abort> {
-        if let Some(m) = &self.last_states {
-            self.states_pub.publish(m.clone())?;
-            self.states_resent += 1;
+    /// Sends the tick's `/world/states` again once [`nd::Resend::after`] has passed since
+    /// `sent_at` (then reset): an agent that lost it gets it now, and one that has answered
+    /// the tick sends its u again (its u may be what was lost). Returns when the next is due.
+    fn resend_states_due(&mut self, sent_at: &mut Instant) -> Result<Instant, Abort> {
+        if sent_at.elapsed() >= self.resend.after() {
+            if let Some(m) = &self.last_states {
+                self.states_pub.publish(m.clone())?;
+                self.states_resent += 1;
+            }
+            *sent_at = Instant::now();
         }
-        Ok(())
+        Ok(*sent_at + self.resend.after())
     }
 
     /// Looks in the DDS graph for a second live process writing an active agent's wrench topic
@@ -980,10 +980,7 @@ impl WorldNode {
             if u.iter().all(Option::is_some) {
                 break;
             }
-            if sent_at.elapsed() >= self.resend.after() {
-                self.resend_states()?;
-                sent_at = Instant::now();
-            }
+            self.resend_states_due(&mut sent_at)?;
             self.poll_agent_status_or_abort()?;
             self.check_lost("before the first tick")?;
             if Instant::now() >= deadline {
