@@ -162,6 +162,17 @@ pub fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_str(&t).unwrap()
 }
 
+/// The `extra` object of the `STATS` line a node printed at the end of its log (an agent's
+/// inbox counters, resends, lines opened); panics with the log when there is none.
+pub fn stats_extra(log: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    let line = text
+        .lines()
+        .find_map(|l| l.strip_prefix("STATS "))
+        .unwrap_or_else(|| panic!("no STATS line in {}:\n{text}", log.display()));
+    serde_json::from_str::<serde_json::Value>(line).unwrap()["extra"].clone()
+}
+
 /// `formation simulate SCENARIO` into the scratch folder `simulate-<name>`: the in-process
 /// reference a lockstep run reproduces bit for bit. `codes` are the exit codes accepted (0:
 /// converged; a shortened run may end 1, not converged); panics with the output otherwise.

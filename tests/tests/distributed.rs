@@ -124,16 +124,6 @@ fn lockstep_heterogeneous_converges_and_reproduces_the_simulator() {
     assert_same_trajectory(&out, &sim);
 }
 
-/// The `extra` object of the `STATS` line an agent printed at the end.
-fn agent_stats(out: &std::path::Path, id: u32) -> serde_json::Value {
-    let log = std::fs::read_to_string(out.join(format!("logs/agent_{id}.log"))).unwrap();
-    let line = log
-        .lines()
-        .find_map(|l| l.strip_prefix("STATS "))
-        .unwrap_or_else(|| panic!("no STATS line in agent_{id}.log:\n{log}"));
-    serde_json::from_str::<serde_json::Value>(line).unwrap()["extra"].clone()
-}
-
 #[test]
 fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
     // config/approach.yaml: agents 1 and 3 start beyond each other's contact distance (1.5 d =
@@ -144,7 +134,11 @@ fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
     let sim = simulate("approach");
     assert_same_trajectory(&out, &sim);
     for (id, lines) in [(1, 1), (2, 0), (3, 1)] {
-        assert_eq!(agent_stats(&out, id)["lines_opened"], lines, "agent {id}");
+        assert_eq!(
+            stats_extra(&out.join(format!("logs/agent_{id}.log")))["lines_opened"],
+            lines,
+            "agent {id}"
+        );
     }
     // The scenario does what it is for: 1 and 3 start out of reach and end up sensing each other.
     let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();

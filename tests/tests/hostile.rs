@@ -27,15 +27,9 @@ fn run_script(dir: &Path, script: &str) -> String {
     format!("{}\n--- world.log\n{world_log}", text(&o))
 }
 
-/// The STATS line an agent printed at the end: its refusal counters.
+/// The refusal counters an agent printed at the end (its `STATS` line).
 fn inbox(dir: &Path, id: u32) -> serde_json::Value {
-    let log = std::fs::read_to_string(dir.join(format!("agent_{id}.log"))).unwrap();
-    let line = log
-        .lines()
-        .find_map(|l| l.strip_prefix("STATS "))
-        .unwrap_or_else(|| panic!("no STATS line in agent_{id}.log:\n{log}"));
-    let v: serde_json::Value = serde_json::from_str(line).unwrap();
-    v["extra"]["inbox"].clone()
+    stats_extra(&dir.join(format!("agent_{id}.log")))["inbox"].clone()
 }
 
 #[test]
