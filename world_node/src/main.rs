@@ -892,14 +892,24 @@ impl WorldNode {
                 continue;
             }
             for p in d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH))) {
-                if !self.sh.is_gone(&p) && self.roster.note_other_writer(i, p, k) {
-                    error!(
-                        "/world: two processes claim /agent_{id}: participant {} writes its wrench topic beside its controller {}; only the controller's u is used",
-                        ros_shell::hex(&p),
-                        ros_shell::hex(&self.roster.controller(i))
-                    );
+                if !self.sh.is_gone(&p) {
+                    self.roster.note_other_writer(i, p, k);
                 }
             }
+        }
+        self.report_claims();
+    }
+
+    /// Names each process the roster found claiming an agent beside its controller, once.
+    fn report_claims(&mut self) {
+        for (i, p) in self.roster.take_new_claims() {
+            error!(
+                "/world: two processes claim /agent_{}: participant {} writes its wrench topic beside its controller {}; only the controller's u is used (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
+                self.ids[i],
+                ros_shell::hex(&p),
+                ros_shell::hex(&self.roster.controller(i)),
+                self.sh.domain_id()
+            );
         }
     }
 
@@ -923,7 +933,6 @@ impl WorldNode {
         for i in 0..self.ids.len() {
             for (m, writer) in self.wrench_subs[i].take_all_from()? {
                 let tick = self.clock.tick_of(m.header.stamp);
-                let known = self.roster.duplicates();
                 let offer = self
                     .roster
                     .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
@@ -931,23 +940,11 @@ impl WorldNode {
                 if let Some(rec) = self.rec.as_ref().filter(|_| offer != Offer::Repeat) {
                     rec.wrench(i, &m);
                 }
-                if let Offer::Dropped(roster::Reject::ForeignWriter) = &offer {
-                    // Named once per agent and process, not once per run: a rogue may claim
-                    // several agents.
-                    if self.roster.duplicates() > known {
-                        error!(
-                            "/world: two processes claim /agent_{}: participant {} is not its controller {}; its wrenches are dropped (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
-                            self.ids[i],
-                            ros_shell::hex(&writer),
-                            ros_shell::hex(&self.roster.controller(i)),
-                            self.sh.domain_id()
-                        );
-                    }
-                }
                 self.log_reject(i, &offer, k);
                 use_offer(i, offer, tick.unwrap_or(0));
             }
         }
+        self.report_claims();
         Ok(())
     }
 

@@ -107,6 +107,8 @@ pub struct Roster {
     max_wrench: f64,
     rejected: [u64; 6],
     faults: Faults,
+    /// (agent index, process) of the claims recorded since the last [`Roster::take_new_claims`].
+    new_claims: Vec<(usize, GuidPrefix)>,
 }
 
 impl Roster {
@@ -130,6 +132,7 @@ impl Roster {
                 max_wrench,
                 ..Faults::default()
             },
+            new_claims: Vec::new(),
         }
     }
 
@@ -217,13 +220,7 @@ impl Roster {
             };
         }
         if !from_controller {
-            if slot.others.insert(writer) {
-                self.faults.duplicate_controllers.push(Duplicate {
-                    id: slot.id,
-                    participant: hex(&writer),
-                    tick: now,
-                });
-            }
+            self.claim(i, writer, now);
             return Offer::Dropped(Reject::ForeignWriter);
         }
         if slot.answered == Some(tick) || tick + 1 == *want.start() {
@@ -247,8 +244,14 @@ impl Roster {
     /// Records a process seen in the DDS graph writing agent i's wrench beside its controller
     /// (reported once per process). False when already known.
     pub fn note_other_writer(&mut self, i: usize, p: GuidPrefix, now: u64) -> bool {
+        self.slots[i].controller != Some(p) && self.claim(i, p, now)
+    }
+
+    /// Records process `p` claiming agent i beside its controller, once per process: in the
+    /// faults, and for [`Roster::take_new_claims`]. False when already known.
+    fn claim(&mut self, i: usize, p: GuidPrefix, now: u64) -> bool {
         let slot = &mut self.slots[i];
-        if slot.controller == Some(p) || !slot.others.insert(p) {
+        if !slot.others.insert(p) {
             return false;
         }
         self.faults.duplicate_controllers.push(Duplicate {
@@ -256,13 +259,14 @@ impl Roster {
             participant: hex(&p),
             tick: now,
         });
+        self.new_claims.push((i, p));
         true
     }
 
-    /// How many (agent, other process) pairs have been seen so far: grows by one each time a
-    /// new process claims an agent (the world names each one once).
-    pub fn duplicates(&self) -> usize {
-        self.faults.duplicate_controllers.len()
+    /// The claims (agent index, process) recorded since the last call, by a wrench sample or
+    /// the DDS graph: the world names each one once.
+    pub fn take_new_claims(&mut self) -> Vec<(usize, GuidPrefix)> {
+        std::mem::take(&mut self.new_claims)
     }
 
     fn value_ok(&self, u: &Vector6<f64>) -> Result<(), Reject> {
