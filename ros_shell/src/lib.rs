@@ -211,6 +211,21 @@ pub fn install_signal_handlers() {
     }
 }
 
+/// One glibc malloc arena for the whole process, unless `MALLOC_ARENA_MAX` is set (then glibc
+/// has applied that). Each of a node's three threads (the loop, RustDDS's event loop and its
+/// discovery) would otherwise get an arena of its own, each holding freed memory: 1.5-2.5 MiB
+/// of a paper agent's ~19.5 MiB RSS (docs/benchmarks.md). Call it first in `main`, before any
+/// thread exists.
+pub fn one_malloc_arena() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    if std::env::var_os("MALLOC_ARENA_MAX").is_none() {
+        // SAFETY: mallopt only sets an allocator parameter; no other thread runs yet.
+        unsafe {
+            libc::mallopt(libc::M_ARENA_MAX, 1);
+        }
+    }
+}
+
 /// Whether SIGINT/SIGTERM arrived (after [`install_signal_handlers`]).
 pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)

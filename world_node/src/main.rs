@@ -79,6 +79,7 @@ struct Args {
 }
 
 fn main() {
+    ros_shell::one_malloc_arena();
     ros_shell::init_logging();
     ros_shell::install_signal_handlers();
     // `--ros-args ...` (what `ros2 launch` adds) goes to ros_shell, the rest to clap.
