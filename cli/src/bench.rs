@@ -21,6 +21,7 @@ mod procs;
 mod stats;
 mod table;
 
+use crate::affinity::{Affinity, Placement};
 use crate::launch::{self, SIGNALLED};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -86,6 +87,10 @@ pub struct BenchArgs {
     /// Folder holding world_node and agent_node (default: next to this executable).
     #[arg(long, hide = true)]
     bin_dir: Option<PathBuf>,
+    /// Where the processes run (as `formation launch --affinity`); the DDS reference's two
+    /// processes are placed the same way.
+    #[arg(long, value_enum, default_value_t = Affinity::Spread)]
+    affinity: Affinity,
     /// Internal: run the echo server of the DDS reference.
     #[arg(long, hide = true)]
     pong: bool,
@@ -247,6 +252,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         startup_timeout: a.startup_timeout,
         tick_timeout: a.tick_timeout,
         run_timeout: Duration::from_secs_f64(a.startup_timeout + 600.0),
+        placement: Placement::new(a.affinity),
     };
     if distributed {
         for b in [&setup.world_bin, &setup.agent_bin] {
@@ -304,7 +310,8 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 "bench: DDS reference: {} round trips between two processes",
                 a.pings
             );
-            match pong::measure(&exe, domain, a.pings, &work.join("bench-pong.log")) {
+            let log = work.join("bench-pong.log");
+            match pong::measure(&exe, domain, a.pings, &log, &setup.placement) {
                 Ok(Some(p)) => {
                     reference = Some(Reference {
                         count: p.rtt_us.len(),
@@ -369,7 +376,11 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         }
     }
 
-    print!("{}", report(&rows, reference.as_ref(), distributed, domain));
+    let placement = setup.placement.describe();
+    print!(
+        "{}",
+        report(&rows, reference.as_ref(), distributed, domain, &placement)
+    );
     if let Some(path) = &a.json {
         let doc = to_json(
             &rows,
@@ -378,6 +389,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             distributed,
             domain,
             a.seed,
+            &placement,
         );
         std::fs::write(path, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("cannot write {}", path.display()))?;
@@ -432,7 +444,13 @@ fn exponent(n0: usize, c0: f64, n1: usize, c1: f64) -> f64 {
 }
 
 /// Every table of the output.
-fn report(rows: &[Row], reference: Option<&Reference>, distributed: bool, domain: u16) -> String {
+fn report(
+    rows: &[Row],
+    reference: Option<&Reference>,
+    distributed: bool,
+    domain: u16,
+    placement: &str,
+) -> String {
     let mut out = String::new();
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     if !distributed {
@@ -467,7 +485,7 @@ fn report(rows: &[Row], reference: Option<&Reference>, distributed: bool, domain
     }
 
     out.push_str(&format!(
-        "formation bench: {cores} cores, ROS domain {domain}, lockstep, release build\n\n"
+        "formation bench: {cores} cores, ROS domain {domain}, lockstep, release build, {placement}\n\n"
     ));
     match reference {
         Some(p) => out.push_str(&format!(
@@ -671,6 +689,7 @@ fn to_json(
     distributed: bool,
     domain: u16,
     seed: u64,
+    placement: &str,
 ) -> Value {
     let opt = |x: Option<f64>| {
         x.filter(|v| v.is_finite())
@@ -756,6 +775,7 @@ fn to_json(
         "distributed": distributed,
         "domain": distributed.then_some(domain),
         "lattice_seed": seed,
+        "placement": distributed.then_some(placement),
         "dds_reference": reference,
         "scenarios": scenarios,
     })
@@ -814,7 +834,7 @@ mod tests {
             row("paper", 4, Some(measured(3000, 2.5))),
             row("lattice8", 8, None),
         ];
-        let text = report(&rows, None, true, 150);
+        let text = report(&rows, None, true, 150, "p");
         assert!(text.contains("DDS reference: n/a"), "{text}");
         let paper = text
             .lines()
@@ -838,7 +858,7 @@ mod tests {
             traffic.contains("n/a") && traffic.contains("1.50") && traffic.contains("20.0"),
             "{traffic}"
         );
-        let doc = to_json(&rows, None, None, true, 150, 42);
+        let doc = to_json(&rows, None, None, true, 150, 42, "p");
         let d = &doc["scenarios"][0]["distributed"];
         assert_eq!(d["ticks"], 3000);
         assert!(d["latency_us_per_tick"]["world"]["publish"].is_null());
@@ -857,13 +877,13 @@ mod tests {
         };
         assert_eq!(p.three_hops_us(), 300.0);
         let rows = vec![row("paper", 4, Some(measured(3000, 2.7)))];
-        let doc = to_json(&rows, Some(&p), None, true, 150, 42);
+        let doc = to_json(&rows, Some(&p), None, true, 150, 42, "p");
         let r = doc["scenarios"][0]["distributed"]["tick_over_3_hops"]
             .as_f64()
             .unwrap();
         assert!((r - 3.0).abs() < 1e-9, "{r}");
         assert_eq!(doc["dds_reference"]["one_hop_us"]["p99"], 200.0);
-        let text = report(&rows, Some(&p), true, 150);
+        let text = report(&rows, Some(&p), true, 150, "p");
         assert!(text.contains("= 300 us (p99 600 us)"), "{text}");
     }
 

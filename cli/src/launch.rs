@@ -10,6 +10,7 @@
 //! Exit status: 0 all specs held; 1 a spec was violated (or the formation did not converge);
 //! 2 bad input; 3 a process failed or was lost; 130 interrupted.
 
+use crate::affinity::{self, Affinity, Placement};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use std::fs::{File, OpenOptions};
@@ -86,6 +87,10 @@ pub struct LaunchArgs {
     /// body held on the fail-safe wrench.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub respawn: u32,
+    /// Where the processes run: `spread` pins each one to one CPU, round-robin over the CPUs
+    /// this launcher may use (the world on the first); `none` leaves them to the kernel.
+    #[arg(long, value_enum, default_value_t = Affinity::Spread)]
+    pub affinity: Affinity,
 }
 
 /// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
@@ -211,6 +216,7 @@ pub(crate) fn spawn(
     args: &[String],
     log: &Path,
     domain: u16,
+    cpu: Option<usize>,
 ) -> Result<Proc> {
     let file = OpenOptions::new()
         .create(true)
@@ -247,6 +253,9 @@ pub(crate) fn spawn(
             // The launcher may have died before the prctl: then nobody would ever stop us.
             if libc::getppid() != parent {
                 libc::_exit(EXIT_INTERRUPTED);
+            }
+            if let Some(c) = cpu {
+                affinity::pin_current_thread(c);
             }
             Ok(())
         });
@@ -397,6 +406,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     let mut procs: Vec<Proc> = Vec::with_capacity(n + 1);
     let started = Instant::now();
     let ros_params = parse_params(&args.params)?;
+    let placement = Placement::new(args.affinity);
     let agent_args = |id: u32| {
         let mut aargs = common.clone();
         aargs.extend(["--id".to_string(), id.to_string()]);
@@ -416,8 +426,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             &wargs,
             &logs.join("world.log"),
             domain,
+            placement.cpu(0),
         )?);
-        for a in &s.agents {
+        for (i, a) in s.agents.iter().enumerate() {
             let name = format!("agent_{}", a.id);
             procs.push(spawn(
                 &format!("/{name}"),
@@ -425,6 +436,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 &agent_args(a.id),
                 &logs.join(format!("{name}.log")),
                 domain,
+                placement.cpu(i + 1),
             )?);
         }
         Ok(())
@@ -439,9 +451,10 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             .map(|p| format!("{} (pid {})", p.name, p.pid()))
             .collect();
         eprintln!(
-            "launched {} processes on ROS domain {domain}, clock {}: {}",
+            "launched {} processes on ROS domain {domain}, clock {}, {}: {}",
             procs.len(),
             args.clock.as_str(),
+            placement.describe(),
             list.join(", ")
         );
         eprintln!("logs in {}", logs.display());
@@ -511,6 +524,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                     &agent_args(a.id),
                     &log,
                     domain,
+                    placement.cpu(i),
                 )?;
                 eprintln!(
                     "restarted /{name} (restart {} of {}, pid {}, log {})",
@@ -670,5 +684,34 @@ mod param_tests {
         for bad in ["k=1", "world::=1", ":=1"] {
             assert!(parse_params(&[bad.into()]).is_err(), "{bad}");
         }
+    }
+}
+
+#[cfg(test)]
+mod spawn_tests {
+    use super::*;
+
+    /// What the kernel says a started child may run on.
+    fn allowed_list_of_child(cpu: Option<usize>, dir: &Path) -> String {
+        let log = dir.join(format!("cpus-{cpu:?}.log"));
+        let args = ["-c".to_string(), "grep Cpus_allowed_list /proc/self/status".into()];
+        let mut p = spawn("probe", Path::new("/bin/sh"), &args, &log, 0, cpu).unwrap();
+        let st = p.child.wait().unwrap();
+        assert!(st.success(), "{st:?}");
+        let text = std::fs::read_to_string(&log).unwrap();
+        text.split(':').nth(1).unwrap_or_default().trim().to_string()
+    }
+
+    #[test]
+    fn a_child_runs_on_the_cpu_it_was_given_and_anywhere_without_one() {
+        let dir = std::env::temp_dir().join(format!("formation-spawn-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let free = allowed_list_of_child(None, &dir);
+        let p = Placement::new(Affinity::Spread);
+        if let Some(last) = p.cpu(1) {
+            assert_eq!(allowed_list_of_child(Some(last), &dir), last.to_string());
+            assert_ne!(free, last.to_string(), "the unpinned child is not pinned");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,6 +1,7 @@
 //! `formation`: the front door. `check` validates a scenario, `simulate` runs it in-process,
 //! `launch` runs it as N + 1 ROS 2 processes.
 
+mod affinity;
 mod bench;
 mod launch;
 mod plot;

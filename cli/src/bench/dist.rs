@@ -5,6 +5,7 @@
 
 use super::procs::{self, Child, Usage};
 use super::stats::{self, NodeStats, RunStats};
+use crate::affinity::Placement;
 use crate::launch::{self, SIGNALLED};
 use anyhow::{Context, Result};
 use formation_core::Scenario;
@@ -22,6 +23,8 @@ pub struct Setup {
     pub tick_timeout: f64,
     /// The whole run (start-up included) is stopped after this long.
     pub run_timeout: Duration,
+    /// Where each process runs (slot 0 the world, i the i-th agent).
+    pub placement: Placement,
 }
 
 /// What one completed run measured.
@@ -90,8 +93,9 @@ pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup) -> Result<Outco
             &wargs,
             &world_log,
             setup.domain,
+            setup.placement.cpu(0),
         )?));
-        for a in &s.agents {
+        for (i, a) in s.agents.iter().enumerate() {
             let mut aargs = common.clone();
             aargs.extend(["--id".to_string(), a.id.to_string()]);
             let name = format!("agent_{}", a.id);
@@ -101,6 +105,7 @@ pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup) -> Result<Outco
                 &aargs,
                 &logs.join(format!("{name}.log")),
                 setup.domain,
+                setup.placement.cpu(i + 1),
             )?));
         }
         Ok(())

@@ -8,6 +8,7 @@
 //! a tick can cost, with no computation and no fan-out, is 1.5 round trips.
 
 use super::procs::{self, Child};
+use crate::affinity::{self, Placement};
 use crate::launch::{self, SIGNALLED};
 use anyhow::{bail, Result};
 use formation_msgs::formation_msgs::AgentState;
@@ -62,7 +63,15 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Starts the echo server, times `count` round trips, stops the server. `Ok(None)`: interrupted.
-pub fn measure(exe: &Path, domain: u16, count: usize, log: &Path) -> Result<Option<PingPong>> {
+/// The server and the pinging side take the first two slots of `placement`, as the world and
+/// the first agent of a run do.
+pub fn measure(
+    exe: &Path,
+    domain: u16,
+    count: usize,
+    log: &Path,
+    placement: &Placement,
+) -> Result<Option<PingPong>> {
     let args = ["bench".to_string(), "--pong".to_string()];
     let mut server = vec![Child::new(launch::spawn(
         "bench-pong",
@@ -70,8 +79,21 @@ pub fn measure(exe: &Path, domain: u16, count: usize, log: &Path) -> Result<Opti
         &args,
         log,
         domain,
+        placement.cpu(0),
     )?)];
-    let result = ping(&mut server, domain, count);
+    // A thread of its own, so that pinning it (and the DDS threads it starts) leaves the
+    // bench's main thread where it was.
+    let result = std::thread::scope(|scope| {
+        scope
+            .spawn(|| {
+                if let Some(c) = placement.cpu(1) {
+                    affinity::pin_current_thread(c);
+                }
+                ping(&mut server, domain, count)
+            })
+            .join()
+            .unwrap_or_else(|_| Err(anyhow::anyhow!("the pinging thread panicked")))
+    });
     procs::stop_all(&mut server, Duration::from_secs(3));
     result
 }
