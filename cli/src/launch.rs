@@ -694,12 +694,19 @@ mod spawn_tests {
     /// What the kernel says a started child may run on.
     fn allowed_list_of_child(cpu: Option<usize>, dir: &Path) -> String {
         let log = dir.join(format!("cpus-{cpu:?}.log"));
-        let args = ["-c".to_string(), "grep Cpus_allowed_list /proc/self/status".into()];
+        let args = [
+            "-c".to_string(),
+            "grep Cpus_allowed_list /proc/self/status".into(),
+        ];
         let mut p = spawn("probe", Path::new("/bin/sh"), &args, &log, 0, cpu).unwrap();
         let st = p.child.wait().unwrap();
         assert!(st.success(), "{st:?}");
         let text = std::fs::read_to_string(&log).unwrap();
-        text.split(':').nth(1).unwrap_or_default().trim().to_string()
+        text.split(':')
+            .nth(1)
+            .unwrap_or_default()
+            .trim()
+            .to_string()
     }
 
     #[test]
