@@ -5,7 +5,7 @@
 //! RustDDS event loop; the reader's event loop wakes the reader), and a wake-up of a thread
 //! parked on another CPU costs an inter-processor interrupt, on a VM a halted vCPU's exit and
 //! re-entry. With a process's threads on one CPU those hand-offs stay local. Measured on the
-//! 2-core VM of docs/benchmarks.md: a paper lockstep tick ~1.4x faster.
+//! 2-core VM of docs/benchmarks.md: the paper lockstep run ~1.3x faster.
 
 use clap::ValueEnum;
 
