@@ -18,6 +18,7 @@
 mod dist;
 mod pong;
 mod procs;
+mod realtime;
 mod stats;
 mod table;
 
@@ -47,6 +48,10 @@ pub struct BenchArgs {
     /// Skip the paper scenario.
     #[arg(long)]
     no_paper: bool,
+    /// Skip the realtime check (the paper scenario on the wall clock, ~31 s: each agent
+    /// process's share of a core and peak RSS at the control rate).
+    #[arg(long)]
+    no_realtime: bool,
     /// Ticks of each distributed lattice run (default: 300 up to 16 agents, 100 above).
     #[arg(long)]
     ticks: Option<u64>,
@@ -343,7 +348,13 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 c.short.agents.len() + 1,
                 c.short.ticks()
             );
-            let outcome = dist::run(&label, &c.short, &work.join(&c.name), &setup);
+            let outcome = dist::run(
+                &label,
+                &c.short,
+                &work.join(&c.name),
+                &setup,
+                launch::Clock::Lockstep,
+            );
             rows[i].dist = Some(match outcome {
                 Ok(dist::Outcome::Done(m)) => {
                     let m = *m;
@@ -376,13 +387,47 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         }
     }
 
+    // 4. The realtime check.
+    let mut rt = None;
+    if let Some(c) = cases.iter().find(|c| c.name == "paper") {
+        if distributed && !a.no_realtime {
+            eprintln!(
+                "bench [realtime] paper: {} processes on the wall clock, {:.0} s",
+                c.short.agents.len() + 1,
+                c.short.t_final
+            );
+            let dir = work.join("paper_realtime");
+            let clock = launch::Clock::Realtime;
+            let r = match dist::run("[realtime] paper", &c.short, &dir, &setup, clock) {
+                Ok(dist::Outcome::Done(m)) => Ok(*m),
+                Ok(dist::Outcome::Failed(msg)) => Err(msg),
+                Ok(dist::Outcome::Interrupted) => {
+                    eprintln!(
+                        "bench: interrupted; every process stopped; logs in {}",
+                        work.display()
+                    );
+                    return Ok(launch::EXIT_INTERRUPTED);
+                }
+                Err(e) => Err(format!("{e:#}")),
+            };
+            if let Err(msg) = &r {
+                eprintln!("bench [realtime] paper: FAILED: {msg}");
+                failed = true;
+            }
+            rt = Some((r, c.short.control_period));
+        }
+    }
+
     let placement = setup.placement.describe();
     print!(
         "{}",
         report(&rows, reference.as_ref(), distributed, domain, &placement)
     );
+    if let Some((r, period)) = &rt {
+        print!("{}", realtime::render(r, *period));
+    }
     if let Some(path) = &a.json {
-        let doc = to_json(
+        let mut doc = to_json(
             &rows,
             reference.as_ref(),
             reference_error.as_deref(),
@@ -391,6 +436,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             a.seed,
             &placement,
         );
+        doc["realtime_paper"] = realtime::to_json(rt.as_ref().map(|(r, _)| r));
         std::fs::write(path, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("cannot write {}", path.display()))?;
         println!("wrote {}", path.display());

@@ -35,7 +35,7 @@ pub enum Clock {
 }
 
 impl Clock {
-    fn as_str(self) -> &'static str {
+    pub(crate) fn as_str(self) -> &'static str {
         match self {
             Clock::Lockstep => "lockstep",
             Clock::Realtime => "realtime",

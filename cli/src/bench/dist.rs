@@ -1,4 +1,4 @@
-//! One distributed lockstep run for the bench: `world_node --clock lockstep` and one
+//! One distributed run for the bench (lockstep, or realtime for the realtime check): `world_node` and one
 //! `agent_node` per agent on the bench's private ROS domain, the scenario as a temp YAML, then
 //! what the run left behind: `summary.json` (ticks, `wall_s` of the ticks only), the world's
 //! start-up time, every node's `STATS` line, and each process's CPU time and peak RSS.
@@ -6,7 +6,7 @@
 use super::procs::{self, Child, Usage};
 use super::stats::{self, NodeStats, RunStats};
 use crate::affinity::Placement;
-use crate::launch::{self, SIGNALLED};
+use crate::launch::{self, Clock, SIGNALLED};
 use anyhow::{Context, Result};
 use formation_core::Scenario;
 use std::io::IsTerminal;
@@ -59,9 +59,9 @@ pub enum Outcome {
     Interrupted,
 }
 
-/// Runs `s` distributed in `dir` (scenario.yaml, summary.json, logs/); `label` names it in the
-/// progress lines.
-pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup) -> Result<Outcome> {
+/// Runs `s` distributed with `clock` in `dir` (scenario.yaml, summary.json, logs/); `label`
+/// names it in the progress lines.
+pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup, clock: Clock) -> Result<Outcome> {
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));
@@ -73,7 +73,7 @@ pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup) -> Result<Outco
         "--scenario".to_string(),
         scenario.display().to_string(),
         "--clock".into(),
-        "lockstep".into(),
+        clock.as_str().into(),
         "--domain".into(),
         setup.domain.to_string(),
         "--startup-timeout".into(),
