@@ -1,7 +1,7 @@
-//! One distributed run for the bench (lockstep, or realtime for the realtime check): `world_node` and one
-//! `agent_node` per agent on the bench's private ROS domain, the scenario as a temp YAML, then
-//! what the run left behind: `summary.json` (ticks, `wall_s` of the ticks only), the world's
-//! start-up time, every node's `STATS` line, and each process's CPU time and peak RSS.
+//! One distributed run for the bench (lockstep; realtime for the realtime check): `world_node`
+//! and one `agent_node` per agent on the bench's private ROS domain, the scenario as a temp
+//! YAML, then what the run left behind: `summary.json` (ticks, `wall_s` of the ticks only), the
+//! world's start-up time, every node's `STATS` line, and each process's CPU time and peak RSS.
 
 use super::procs::{self, Child, Usage};
 use super::stats::{self, NodeStats, RunStats};
