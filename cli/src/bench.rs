@@ -67,7 +67,8 @@ pub struct BenchArgs {
     /// Round trips of the DDS reference.
     #[arg(long, default_value_t = 2000)]
     pings: usize,
-    /// ROS domain of every process the bench starts (default: a random one in 100..=200).
+    /// ROS domain of every process the bench starts (default: a random one in 1..=232 whose
+    /// DDS ports lie outside this machine's ephemeral port range).
     #[arg(long)]
     domain: Option<u16>,
     /// Seconds the nodes wait at start-up for discovery.
@@ -190,13 +191,25 @@ fn truncated(s: &Scenario, ticks: u64) -> Scenario {
     t
 }
 
+/// A random domain in 1..=232 whose ports lie outside this machine's ephemeral port range
+/// ([`ros_shell::domain_port_clash`]); 100..=200 if that range cannot be read or leaves none.
 fn pick_domain() -> u16 {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.subsec_nanos() as u64 ^ d.as_secs())
         .unwrap_or(0);
     let x = generate::Rng::new(nanos ^ ((std::process::id() as u64) << 32)).next_u64();
-    100 + (x % 101) as u16
+    let safe: Vec<u16> = match ros_shell::ephemeral_ports() {
+        Some(e) => (1..=232)
+            .filter(|&d| ros_shell::domain_port_clash(d, &e).is_none())
+            .collect(),
+        None => Vec::new(),
+    };
+    if safe.is_empty() {
+        100 + (x % 101) as u16
+    } else {
+        safe[(x % safe.len() as u64) as usize]
+    }
 }
 
 pub fn run(a: BenchArgs) -> Result<i32> {
@@ -241,6 +254,11 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     let domain = a.domain.unwrap_or_else(pick_domain);
     if domain > 232 {
         bail!("domain {domain} is out of range (0..=232)");
+    }
+    if let Some(msg) =
+        ros_shell::ephemeral_ports().and_then(|e| ros_shell::domain_port_clash(domain, &e))
+    {
+        eprintln!("bench: WARNING: {msg}");
     }
     let exe = std::env::current_exe().context("cannot locate the formation executable")?;
     let bin_dir = match &a.bin_dir {
