@@ -344,13 +344,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                         rtt_p99: p.rtt(0.99),
                     })
                 }
-                Ok(None) => {
-                    eprintln!(
-                        "bench: interrupted; every process stopped; logs in {}",
-                        work.display()
-                    );
-                    return Ok(launch::EXIT_INTERRUPTED);
-                }
+                Ok(None) => return Ok(stopped(&work)),
                 Err(e) => {
                     eprintln!("bench: DDS reference FAILED: {e:#}");
                     reference_error = Some(format!("{e:#}"));
@@ -373,35 +367,19 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 &setup,
                 launch::Clock::Lockstep,
             );
-            rows[i].dist = Some(match outcome {
-                Ok(dist::Outcome::Done(m)) => {
-                    let m = *m;
-                    if m.stats.nodes_with_stats < m.stats.nodes {
-                        eprintln!(
-                            "bench {label}: {} of {} nodes printed a STATS line (the rest print n/a)",
-                            m.stats.nodes_with_stats, m.stats.nodes
-                        );
-                    }
-                    Ok(m)
-                }
-                Ok(dist::Outcome::Failed(msg)) => {
-                    eprintln!("bench {label}: FAILED: {msg}");
-                    failed = true;
-                    Err(msg)
-                }
-                Ok(dist::Outcome::Interrupted) => {
+            let Some(r) = judged(&label, outcome) else {
+                return Ok(stopped(&work));
+            };
+            if let Ok(m) = &r {
+                if m.stats.nodes_with_stats < m.stats.nodes {
                     eprintln!(
-                        "bench: interrupted; every process stopped; logs in {}",
-                        work.display()
+                        "bench {label}: {} of {} nodes printed a STATS line (the rest print n/a)",
+                        m.stats.nodes_with_stats, m.stats.nodes
                     );
-                    return Ok(launch::EXIT_INTERRUPTED);
                 }
-                Err(e) => {
-                    eprintln!("bench {label}: FAILED: {e:#}");
-                    failed = true;
-                    Err(format!("{e:#}"))
-                }
-            });
+            }
+            failed |= r.is_err();
+            rows[i].dist = Some(r);
         }
     }
 
@@ -416,22 +394,11 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             );
             let dir = work.join("paper_realtime");
             let clock = launch::Clock::Realtime;
-            let r = match dist::run("[realtime] paper", &c.short, &dir, &setup, clock) {
-                Ok(dist::Outcome::Done(m)) => Ok(*m),
-                Ok(dist::Outcome::Failed(msg)) => Err(msg),
-                Ok(dist::Outcome::Interrupted) => {
-                    eprintln!(
-                        "bench: interrupted; every process stopped; logs in {}",
-                        work.display()
-                    );
-                    return Ok(launch::EXIT_INTERRUPTED);
-                }
-                Err(e) => Err(format!("{e:#}")),
+            let label = "[realtime] paper";
+            let Some(r) = judged(label, dist::run(label, &c.short, &dir, &setup, clock)) else {
+                return Ok(stopped(&work));
             };
-            if let Err(msg) = &r {
-                eprintln!("bench [realtime] paper: FAILED: {msg}");
-                failed = true;
-            }
+            failed |= r.is_err();
             rt = Some((r, c.short.control_period));
         }
     }
@@ -471,6 +438,32 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     } else {
         0
     })
+}
+
+/// A distributed run's measurement, or why it failed (said on stderr); `None`: interrupted.
+fn judged(
+    label: &str,
+    outcome: Result<dist::Outcome>,
+) -> Option<std::result::Result<dist::Measured, String>> {
+    let r = match outcome {
+        Ok(dist::Outcome::Done(m)) => Ok(*m),
+        Ok(dist::Outcome::Failed(msg)) => Err(msg),
+        Ok(dist::Outcome::Interrupted) => return None,
+        Err(e) => Err(format!("{e:#}")),
+    };
+    if let Err(msg) = &r {
+        eprintln!("bench {label}: FAILED: {msg}");
+    }
+    Some(r)
+}
+
+/// Says where the logs of an interrupted bench are; its exit status.
+fn stopped(work: &std::path::Path) -> i32 {
+    eprintln!(
+        "bench: interrupted; every process stopped; logs in {}",
+        work.display()
+    );
+    launch::EXIT_INTERRUPTED
 }
 
 fn mib(kib: u64) -> f64 {
