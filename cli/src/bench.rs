@@ -201,7 +201,7 @@ fn pick_domain() -> u16 {
     let x = generate::Rng::new(nanos ^ ((std::process::id() as u64) << 32)).next_u64();
     let safe: Vec<u16> = match ros_shell::ephemeral_ports() {
         Some(e) => (1..=232)
-            .filter(|&d| ros_shell::domain_port_clash(d, &e).is_none())
+            .filter(|&d| ros_shell::port_clash_with(d, &e).is_none())
             .collect(),
         None => Vec::new(),
     };
@@ -255,9 +255,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     if domain > 232 {
         bail!("domain {domain} is out of range (0..=232)");
     }
-    if let Some(msg) =
-        ros_shell::ephemeral_ports().and_then(|e| ros_shell::domain_port_clash(domain, &e))
-    {
+    if let Some(msg) = ros_shell::domain_port_clash(domain) {
         eprintln!("bench: WARNING: {msg}");
     }
     let exe = std::env::current_exe().context("cannot locate the formation executable")?;

@@ -214,7 +214,12 @@ pub fn ephemeral_ports() -> Option<std::ops::RangeInclusive<u32>> {
 /// `DiscoveredWriterData::new`): the repair requests for those writers go to that other
 /// socket, and a reliable sample written before the match never arrives (docs/distributed.md,
 /// "Gotchas").
-pub fn domain_port_clash(domain: u16, ephemeral: &std::ops::RangeInclusive<u32>) -> Option<String> {
+pub fn domain_port_clash(domain: u16) -> Option<String> {
+    port_clash_with(domain, &ephemeral_ports()?)
+}
+
+/// [`domain_port_clash`] against a given ephemeral range.
+pub fn port_clash_with(domain: u16, ephemeral: &std::ops::RangeInclusive<u32>) -> Option<String> {
     let ports = domain_ports(domain);
     if ports.start() > ephemeral.end() || ephemeral.start() > ports.end() {
         return None;
@@ -1101,27 +1106,26 @@ mod env_logger_lite {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
 
     #[test]
     fn a_domain_clashes_only_when_its_ports_meet_the_ephemeral_range() {
         let linux = 32768..=60999;
         assert_eq!(domain_ports(0), 7400..=7649);
         assert_eq!(domain_ports(100), 32400..=32649);
-        assert!(domain_port_clash(0, &linux).is_none());
-        assert!(domain_port_clash(100, &linux).is_none());
-        let m = domain_port_clash(101, &linux).expect("101 reaches 32768");
+        assert!(port_clash_with(0, &linux).is_none());
+        assert!(port_clash_with(100, &linux).is_none());
+        let m = port_clash_with(101, &linux).expect("101 reaches 32768");
         assert!(
             m.contains("ports 32650-32899") && m.contains("domains 0-100 lie below"),
             "{m}"
         );
-        assert!(domain_port_clash(150, &linux).is_some());
-        assert!(domain_port_clash(214, &linux).is_some()); // 60900..=61149
-        assert!(domain_port_clash(215, &linux).is_none()); // 61150..
+        assert!(port_clash_with(150, &linux).is_some());
+        assert!(port_clash_with(214, &linux).is_some()); // 60900..=61149
+        assert!(port_clash_with(215, &linux).is_none()); // 61150..
         let low = 1024..=65535;
-        assert!(domain_port_clash(0, &low).is_some_and(|m| m.contains("no domain lies below")));
+        assert!(port_clash_with(0, &low).is_some_and(|m| m.contains("no domain lies below")));
     }
-
-    use super::*;
 
     #[test]
     fn tick_clock_is_exact() {
