@@ -95,9 +95,9 @@ pub mod qos {
     /// lockstep; docs/benchmarks.md): best-effort terms were faster in 8 of 9 pairs at 32
     /// agents, 33-62 -> 52-93 ticks/s on a busy machine. Lockstep does not rely on the
     /// transport for these: an agent whose tick does not advance sends its terms of that tick
-    /// again (the agent's lockstep loop, [`crate::node::Resend`]); the world whose tick does not advance
-    /// sends the tick's states again, and an agent that gets the states of a tick it has
-    /// answered sends its u again. A lost sample costs a delay, never a different result.
+    /// again (the agent's lockstep loop, [`crate::node::Resend`]); the world whose tick does
+    /// not advance sends the tick's states again, and an agent that gets the states of a tick
+    /// it has answered sends its u again. A lost sample costs a delay, never a different result.
     /// Realtime uses the newest sample of each and never waits for an old one.
     pub const fn best_effort() -> QosProfile {
         QosProfile {

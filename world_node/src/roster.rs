@@ -84,9 +84,10 @@ pub enum Offer {
     /// Dropped without effect (another process, a wrong tick).
     Dropped(Reject),
     /// From the controller, a copy of an answer already taken: for the tick whose u was
-    /// accepted last, or the tick just before the ones usable now. Agents send their u again when the
-    /// world sends a tick's states again (lockstep, the realtime start; `qos::best_effort`).
-    /// Dropped, and neither a rejection nor a second answer (the recording keeps one).
+    /// accepted last, or the tick just before the ones usable now. Agents send their u again
+    /// when the world sends a tick's states again (lockstep, the realtime start;
+    /// `qos::best_effort`). Dropped, and neither a rejection nor a second answer (the
+    /// recording keeps one).
     Repeat,
 }
 
