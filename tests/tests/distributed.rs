@@ -141,19 +141,12 @@ fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
         );
     }
     // The scenario does what it is for: 1 and 3 start out of reach and end up sensing each other.
-    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
-    let mut rows = traj.lines();
-    let head: Vec<&str> = rows.next().unwrap().split(',').collect();
-    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
-    let (p1, p3) = (col("a1_px"), col("a3_px"));
-    let dist: Vec<f64> = rows
-        .map(|r| {
-            let v: Vec<&str> = r.split(',').collect();
-            let at = |i: usize| v[i].parse::<f64>().unwrap();
-            (0..3)
-                .map(|c| (at(p1 + c) - at(p3 + c)).powi(2))
-                .sum::<f64>()
-                .sqrt()
+    // (The figures' reader of a finished run; agents 1 and 3 are indices 0 and 2.)
+    let run = formation_plots::data::Run::load(&out).unwrap();
+    let dist: Vec<f64> = (0..run.len())
+        .map(|k| {
+            let (a, b) = (run.position(0, k), run.position(2, k));
+            (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>().sqrt()
         })
         .collect();
     assert!(dist[0] > 7.5, "start {}", dist[0]);
