@@ -192,7 +192,9 @@ fn truncated(s: &Scenario, ticks: u64) -> Scenario {
 }
 
 /// A random domain in 1..=232 whose ports lie outside this machine's ephemeral port range
-/// ([`ros_shell::domain_port_clash`]); 100..=200 if that range cannot be read or leaves none.
+/// ([`ros_shell::domain_port_clash`]; 100..=200 if that range cannot be read or leaves none).
+/// Inside it a node can find its port taken and open a second participant
+/// (`ros_shell::ports::open_participant`): the start-up it measures would include that.
 fn pick_domain() -> u16 {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -254,9 +256,6 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     let domain = a.domain.unwrap_or_else(pick_domain);
     if domain > 232 {
         bail!("domain {domain} is out of range (0..=232)");
-    }
-    if let Some(msg) = ros_shell::domain_port_clash(domain) {
-        eprintln!("bench: WARNING: {msg}");
     }
     let exe = std::env::current_exe().context("cannot locate the formation executable")?;
     let bin_dir = match &a.bin_dir {
@@ -856,6 +855,7 @@ mod tests {
     fn measured(ticks: u64, wall_s: f64) -> dist::Measured {
         dist::Measured {
             ticks,
+            specs_held: None,
             wall_s,
             startup_s: Some(0.4),
             total_s: wall_s + 1.0,

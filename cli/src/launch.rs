@@ -356,9 +356,6 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     if domain > 232 {
         bail!("domain {domain} is out of range (0..=232)");
     }
-    if let Some(msg) = ros_shell::domain_port_clash(domain) {
-        eprintln!("WARNING: {msg}");
-    }
     let bin_dir = match &args.bin_dir {
         Some(d) => d.clone(),
         None => std::env::current_exe()

@@ -34,10 +34,12 @@ use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
+pub use ports::{domain_port_clash, domain_ports, ephemeral_ports, port_clash_with};
 pub use ros2_client;
 
 pub mod node;
 pub mod params;
+pub mod ports;
 pub mod ros_args;
 pub mod security;
 pub mod stats;
@@ -187,57 +189,6 @@ pub fn domain_id_from_env() -> Result<u16> {
             Ok(d)
         }
     }
-}
-
-/// The UDP ports RTPS gives ROS domain `domain` on this host: 7400 + 250 d and the 250 after
-/// it (port base 7400, domain gain 250; the multicast ports, then two unicast ports per
-/// participant).
-pub fn domain_ports(domain: u16) -> std::ops::RangeInclusive<u32> {
-    let base = 7400 + 250 * u32::from(domain);
-    base..=base + 249
-}
-
-/// This machine's ephemeral port range (`/proc/sys/net/ipv4/ip_local_port_range`), from which
-/// the kernel gives every unbound sending socket its port; `None` if it cannot be read.
-pub fn ephemeral_ports() -> Option<std::ops::RangeInclusive<u32>> {
-    let text = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range").ok()?;
-    let mut it = text.split_whitespace().map(|x| x.parse::<u32>().ok());
-    match (it.next()??, it.next()??) {
-        (lo, hi) if lo <= hi => Some(lo..=hi),
-        _ => None,
-    }
-}
-
-/// Why `domain` may fail to start here, if it may: its ports lie inside the ephemeral range,
-/// so a sending socket of any process can hold the port a participant wants. RustDDS then
-/// listens on another port but still announces its writers on the wanted one (RustDDS 0.15.1,
-/// `DiscoveredWriterData::new`): the repair requests for those writers go to that other
-/// socket, and a reliable sample written before the match never arrives (docs/distributed.md,
-/// "Gotchas").
-pub fn domain_port_clash(domain: u16) -> Option<String> {
-    port_clash_with(domain, &ephemeral_ports()?)
-}
-
-/// [`domain_port_clash`] against a given ephemeral range.
-pub fn port_clash_with(domain: u16, ephemeral: &std::ops::RangeInclusive<u32>) -> Option<String> {
-    let ports = domain_ports(domain);
-    if ports.start() > ephemeral.end() || ephemeral.start() > ports.end() {
-        return None;
-    }
-    let safe = match (0..=232u16)
-        .rev()
-        .find(|&d| domain_ports(d).end() < ephemeral.start())
-    {
-        Some(d) => format!("domains 0-{d} lie below that range here"),
-        None => "no domain lies below that range here".to_string(),
-    };
-    Some(format!(
-        "ROS domain {domain} uses UDP ports {}-{}, inside this machine's ephemeral port range {}-{} (net.ipv4.ip_local_port_range): a participant can find its port taken by another process's sending socket, and then a node may never be heard from (docs/distributed.md, \"Gotchas\"); {safe}",
-        ports.start(),
-        ports.end(),
-        ephemeral.start(),
-        ephemeral.end(),
-    ))
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -589,9 +540,12 @@ impl Shell {
         }
         // DDS Security when ROS_SECURITY_ENABLE=true (docs/security.md); an error if it is
         // asked for and cannot be had, never a silently insecure participant.
-        let (opts, sec) = security::context_options(ContextOptions::new().domain_id(domain), &fqn)?;
-        let context = Context::with_options(opts).map_err(|e| {
-            anyhow!("cannot create the DDS participant on domain {domain}{sec}: {e:?}")
+        let context = ports::open_participant(&fqn, domain, || {
+            let (opts, sec) =
+                security::context_options(ContextOptions::new().domain_id(domain), &fqn)?;
+            Context::with_options(opts).map_err(|e| {
+                anyhow!("cannot create the DDS participant on domain {domain}{sec}: {e:?}")
+            })
         })?;
         let base_name = ros.node_name(default_name);
         let ns = ros.namespace();
@@ -1107,25 +1061,6 @@ mod env_logger_lite {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_domain_clashes_only_when_its_ports_meet_the_ephemeral_range() {
-        let linux = 32768..=60999;
-        assert_eq!(domain_ports(0), 7400..=7649);
-        assert_eq!(domain_ports(100), 32400..=32649);
-        assert!(port_clash_with(0, &linux).is_none());
-        assert!(port_clash_with(100, &linux).is_none());
-        let m = port_clash_with(101, &linux).expect("101 reaches 32768");
-        assert!(
-            m.contains("ports 32650-32899") && m.contains("domains 0-100 lie below"),
-            "{m}"
-        );
-        assert!(port_clash_with(150, &linux).is_some());
-        assert!(port_clash_with(214, &linux).is_some()); // 60900..=61149
-        assert!(port_clash_with(215, &linux).is_none()); // 61150..
-        let low = 1024..=65535;
-        assert!(port_clash_with(0, &low).is_some_and(|m| m.contains("no domain lies below")));
-    }
 
     #[test]
     fn tick_clock_is_exact() {

@@ -8,7 +8,9 @@
 //!   trajectory.csv is byte-identical, every state, gamma, beta, u and margin of every tick;
 //! * agents that meet only during the run open their lines (writers on each other's
 //!   `incoming_terms`) then, and the run is still bit-identical to the simulator;
-//! * the paper's scenario in realtime at 100 Hz converges.
+//! * the paper's scenario in realtime at 100 Hz converges;
+//! * a node whose DDS port another socket holds opens another participant, and the run is
+//!   still exact.
 
 use formation_tests::*;
 use std::path::PathBuf;
@@ -214,6 +216,56 @@ wait $A; echo "a_exit=$?"; wait $B2; echo "b_exit=$?""#,
     // Neither run saw the other's samples: each reproduces its in-process run exactly.
     assert_same_trajectory(&a, &sim_paper);
     assert_same_trajectory(&b, &sim_hetero);
+}
+
+/// A UDP socket bound to `port` inside `host`'s network namespace, as another process's
+/// socket would be: a thread enters the namespace, binds, and the socket stays in it.
+fn socket_inside(host: &netns::Host, port: u16) -> std::net::UdpSocket {
+    let ns = std::fs::File::open(host.ns_path()).expect("open the namespace");
+    std::thread::spawn(move || {
+        use std::os::fd::AsRawFd;
+        // SAFETY: setns on this short-lived thread only; the fd is valid while `ns` lives.
+        let rc = unsafe { libc::setns(ns.as_raw_fd(), libc::CLONE_NEWNET) };
+        assert_eq!(rc, 0, "setns: {}", std::io::Error::last_os_error());
+        std::net::UdpSocket::bind(("0.0.0.0", port)).expect("bind inside the namespace")
+    })
+    .join()
+    .expect("the binding thread")
+}
+
+#[test]
+fn a_node_whose_dds_port_is_taken_opens_another_participant_and_the_run_is_exact() {
+    // The cause of the "never heard from" start-ups (docs/distributed.md, "Gotchas"): another
+    // socket on the user-traffic port of participant 0 (7400 + 250 d + 11, domain 3: 8161).
+    // RustDDS would listen elsewhere but announce 8161; the node that gets id 0 must see that,
+    // open another participant, and the run must go as if nothing happened.
+    let sim = simulate("paper");
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let host = netns::Host::new("squat");
+    host.ip("route add 224.0.0.0/4 dev lo");
+    let _squatter = socket_inside(&host, 8161);
+    let out = scratch("squatted-port");
+    let mut c = host.command(bin("formation"));
+    c.arg("launch")
+        .arg(config("paper.yaml"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--domain", "3", "--startup-timeout", "30"]);
+    let o = run_bounded(&mut c, Duration::from_secs(120), "formation launch");
+    assert!(o.status.success(), "{}", text(&o));
+    let mut warned = Vec::new();
+    for e in std::fs::read_dir(out.join("logs")).unwrap().flatten() {
+        let log = std::fs::read_to_string(e.path()).unwrap();
+        if log.contains("could not bind its user-traffic port 8161") {
+            assert!(log.contains("opening another participant"), "{log}");
+            warned.push(e.file_name());
+        }
+    }
+    // At least one: a node that drops its participant 0 frees id 0 for a node starting later,
+    // which then meets the same port.
+    assert!(!warned.is_empty(), "no node saw the taken port 8161");
+    assert_converged(&summary(&out), 1e-3);
+    assert_same_trajectory(&out, &sim);
 }
 
 #[test]

@@ -31,6 +31,8 @@ pub struct Setup {
 #[derive(Debug, Clone)]
 pub struct Measured {
     pub ticks: u64,
+    /// The world's `all_specs_held` (`None`: summary.json has no such key).
+    pub specs_held: Option<bool>,
     /// The ticks only (the world's `wall_s`).
     pub wall_s: f64,
     /// The world's handshake ("every agent is READY and discovered after X s").
@@ -237,6 +239,7 @@ pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup, clock: Clock) -
         .collect();
     Ok(Outcome::Done(Box::new(Measured {
         ticks,
+        specs_held: summary["all_specs_held"].as_bool(),
         wall_s,
         startup_s: stats::startup_s(&world_text),
         total_s,

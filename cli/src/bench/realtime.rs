@@ -68,6 +68,7 @@ pub fn render(r: &Result<Measured, String>, period_s: f64) -> String {
         "agent MiB",
         "world CPU %",
         "world MiB",
+        "specs",
     ]);
     t.row(vec![
         "paper".into(),
@@ -77,9 +78,20 @@ pub fn render(r: &Result<Measured, String>, period_s: f64) -> String {
         range(&rss, 1),
         num(world.map(|w| w.cpu_percent), 2),
         num(world.map(|w| w.max_rss_mib), 1),
+        specs(m.specs_held).into(),
     ]);
     out.push_str(&t.render());
     out
+}
+
+/// Whether the run's six specs held, in the table: the check measures cost, but a cost of a
+/// run that broke them would be no answer.
+fn specs(held: Option<bool>) -> &'static str {
+    match held {
+        Some(true) => "all held",
+        Some(false) => "VIOLATED",
+        None => "n/a",
+    }
 }
 
 /// The same as JSON (`null` when not run).
@@ -93,6 +105,7 @@ pub fn to_json(r: Option<&Result<Measured, String>>) -> Value {
                 |s: &Share| json!({"cpu_percent": s.cpu_percent, "max_rss_mib": s.max_rss_mib});
             json!({
                 "ticks": m.ticks,
+                "all_specs_held": m.specs_held,
                 "wall_s": m.wall_s,
                 "total_s": m.total_s,
                 "agents": agents.iter().map(share).collect::<Vec<_>>(),
@@ -110,6 +123,7 @@ mod tests {
     fn run(total_s: f64, agents: &[(f64, u64)]) -> Measured {
         Measured {
             ticks: 3000,
+            specs_held: Some(true),
             wall_s: 30.0,
             startup_s: Some(0.2),
             total_s,
@@ -136,7 +150,14 @@ mod tests {
         assert!(row.contains("4.00-5.00"), "{row}");
         assert!(row.contains("17.0-18.0"), "{row}");
         assert!(text.contains("at 100 Hz"), "{text}");
-        let doc = to_json(Some(&Ok(m)));
+        assert!(row.ends_with("all held"), "{row}");
+        let doc = to_json(Some(&Ok(m.clone())));
+        assert_eq!(doc["all_specs_held"], true);
+        let broken = Measured {
+            specs_held: Some(false),
+            ..m
+        };
+        assert!(render(&Ok(broken), 0.01).contains("VIOLATED"));
         assert_eq!(doc["agents"][1]["max_rss_mib"], 18.0);
         assert!((doc["world"]["cpu_percent"].as_f64().unwrap() - 300.0 / 31.0).abs() < 1e-9);
     }
