@@ -58,6 +58,11 @@ pub struct BenchArgs {
     /// Ticks of the distributed paper run (default: the whole scenario, 3000).
     #[arg(long)]
     paper_ticks: Option<u64>,
+    /// Distributed lockstep runs of each scenario. The tables show the run of median ticks/s,
+    /// and the throughput table the range over all of them: one run on a shared machine can
+    /// be off by a third.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
+    runs: u32,
     /// Seed of the lattice scenarios.
     #[arg(long, default_value_t = 42)]
     seed: u64,
@@ -130,8 +135,10 @@ struct Row {
     agents: usize,
     control_period: f64,
     in_process: InProcess,
-    /// `None`: not run; `Some(Err)`: failed.
+    /// `None`: not run; `Some(Err)`: failed. The run of median ticks/s ([`median_run`]).
     dist: Option<std::result::Result<dist::Measured, String>>,
+    /// Ticks/s of every distributed run, in run order (empty: none completed).
+    rates: Vec<f64>,
 }
 
 impl Row {
@@ -314,6 +321,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             control_period: c.full.control_period,
             in_process: m,
             dist: None,
+            rates: Vec::new(),
         });
     }
 
@@ -351,32 +359,54 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         }
         // 3. Distributed lockstep runs.
         for (i, c) in cases.iter().enumerate() {
-            let label = format!("[{}/{}] {}", i + 1, cases.len(), c.name);
-            eprintln!(
-                "bench {label}: distributed lockstep, {} processes, {} ticks",
-                c.short.agents.len() + 1,
-                c.short.ticks()
-            );
-            let outcome = dist::run(
-                &label,
-                &c.short,
-                &work.join(&c.name),
-                &setup,
-                launch::Clock::Lockstep,
-            );
-            let Some(r) = judged(&label, outcome) else {
-                return Ok(stopped(&work));
-            };
-            if let Ok(m) = &r {
-                if m.stats.nodes_with_stats < m.stats.nodes {
-                    eprintln!(
-                        "bench {label}: {} of {} nodes printed a STATS line (the rest print n/a)",
-                        m.stats.nodes_with_stats, m.stats.nodes
-                    );
+            let mut done = Vec::new();
+            let mut error = None;
+            for k in 1..=a.runs {
+                let (label, dir) = if a.runs == 1 {
+                    (
+                        format!("[{}/{}] {}", i + 1, cases.len(), c.name),
+                        work.join(&c.name),
+                    )
+                } else {
+                    (
+                        format!("[{}/{}] {} run {k}/{}", i + 1, cases.len(), c.name, a.runs),
+                        work.join(&c.name).join(format!("run{k}")),
+                    )
+                };
+                eprintln!(
+                    "bench {label}: distributed lockstep, {} processes, {} ticks",
+                    c.short.agents.len() + 1,
+                    c.short.ticks()
+                );
+                let outcome = dist::run(&label, &c.short, &dir, &setup, launch::Clock::Lockstep);
+                let Some(r) = judged(&label, outcome) else {
+                    return Ok(stopped(&work));
+                };
+                match r {
+                    Ok(m) => {
+                        if m.stats.nodes_with_stats < m.stats.nodes {
+                            eprintln!(
+                                "bench {label}: {} of {} nodes printed a STATS line (the rest print n/a)",
+                                m.stats.nodes_with_stats, m.stats.nodes
+                            );
+                        }
+                        done.push(m);
+                    }
+                    Err(e) => {
+                        error = Some(e);
+                        break;
+                    }
                 }
             }
-            failed |= r.is_err();
-            rows[i].dist = Some(r);
+            failed |= error.is_some();
+            rows[i].dist = Some(match error {
+                Some(e) => Err(e),
+                None => {
+                    let (m, rates) = median_run(done).context("no run")?;
+                    rows[i].rates = rates;
+                    Ok(m)
+                }
+            });
         }
     }
 
@@ -435,6 +465,25 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     } else {
         0
     })
+}
+
+/// The run of median ticks/s (of an even count the lower of the middle two) and the ticks/s
+/// of every run in run order; `None` for no runs.
+fn median_run(runs: Vec<dist::Measured>) -> Option<(dist::Measured, Vec<f64>)> {
+    let rates: Vec<f64> = runs.iter().map(|m| m.ticks_per_s()).collect();
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by(|&x, &y| rates[x].total_cmp(&rates[y]));
+    let pick = *order.get(order.len().checked_sub(1)? / 2)?;
+    let m = runs.into_iter().nth(pick)?;
+    Some((m, rates))
+}
+
+/// "LO-HI" of a row's runs' ticks/s ("-" for fewer than two).
+fn rate_range(rates: &[f64]) -> String {
+    match (max(rates), rates.iter().copied().reduce(f64::min)) {
+        (Some(hi), Some(lo)) if rates.len() > 1 => format!("{}-{}", sig(Some(lo)), sig(Some(hi))),
+        _ => "-".into(),
+    }
 }
 
 /// A distributed run's measurement, or why it failed (said on stderr); `None`: interrupted.
@@ -560,15 +609,17 @@ fn report(
         None => out.push_str("DDS reference: n/a\n\n"),
     }
 
-    out.push_str(
-        "throughput (ticks/s of the ticks only; RTF = ticks/s x control period; x3hops = distributed us/tick / 3-hop cost)\n",
-    );
+    let runs = rows.iter().map(|r| r.rates.len()).max().unwrap_or(0);
+    out.push_str(&format!(
+        "throughput (ticks/s of the ticks only; dist: the run of median ticks/s of {runs}, range over all; RTF = ticks/s x control period; x3hops = distributed us/tick / 3-hop cost)\n",
+    ));
     let mut t = Table::new(&[
         "scenario",
         "agents",
         "ticks",
         "in-proc t/s",
         "dist t/s",
+        "range",
         "in/dist",
         "dist us/tick",
         "RTF in-proc",
@@ -590,6 +641,7 @@ fn report(
                 cells[2] = m.ticks.to_string();
                 cells.extend([
                     sig(Some(m.ticks_per_s())),
+                    rate_range(&r.rates),
                     sig(Some(ip / m.ticks_per_s())),
                     sig(Some(m.us_per_tick())),
                     sig(Some(ip * r.control_period)),
@@ -619,7 +671,7 @@ fn report(
     ));
 
     out.push_str(
-        "\nlatency split (us per tick, means over the run): world publish -> agents wait for states, compute terms, \
+        "\nlatency split (us per tick, means over the median run): world publish -> agents wait for states, compute terms, \
          wait for terms, compute and send u_i -> world waits for every u_i, steps physics; rest = tick - publish - terms - u - physics\n",
     );
     let mut t = Table::new(&[
@@ -771,6 +823,7 @@ fn to_json(
                         "ticks": m.ticks,
                         "wall_s": m.wall_s,
                         "ticks_per_s": m.ticks_per_s(),
+                        "ticks_per_s_runs": r.rates,
                         "us_per_tick": m.us_per_tick(),
                         "real_time_factor": m.ticks_per_s() * r.control_period,
                         "in_process_over_distributed": ip.ticks_per_s() / m.ticks_per_s(),
@@ -848,8 +901,45 @@ mod tests {
                 ticks: 1000,
                 wall_s: 0.05,
             },
+            rates: dist.iter().map(|m| m.ticks_per_s()).collect(),
             dist: dist.map(Ok),
         }
+    }
+
+    #[test]
+    fn the_median_run_is_kept_and_every_rate_reported() {
+        // 3000 ticks in 2.0, 1.5 and 3.0 s: 1500, 2000 and 1000 ticks/s.
+        let runs = vec![
+            measured(3000, 2.0),
+            measured(3000, 1.5),
+            measured(3000, 3.0),
+        ];
+        let (m, rates) = median_run(runs).unwrap();
+        assert_eq!(m.wall_s, 2.0);
+        assert_eq!(rates, [1500.0, 2000.0, 1000.0]);
+        assert_eq!(rate_range(&rates), "1000-2000");
+        // Of two, the slower; of one, itself (and no range).
+        let (m, _) = median_run(vec![measured(100, 1.0), measured(100, 2.0)]).unwrap();
+        assert_eq!(m.wall_s, 2.0);
+        let (m, rates) = median_run(vec![measured(100, 0.5)]).unwrap();
+        assert_eq!((m.wall_s, rate_range(&rates).as_str()), (0.5, "-"));
+        assert!(median_run(Vec::new()).is_none());
+    }
+
+    #[test]
+    fn the_throughput_table_shows_the_range_of_the_runs() {
+        let mut r = row("paper", 4, Some(measured(3000, 2.0)));
+        r.rates = vec![1500.0, 2000.0, 1000.0];
+        let text = report(&[r], None, true, 7, "placed by the kernel");
+        assert!(text.contains("the run of median ticks/s of 3"), "{text}");
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with("paper"))
+            .unwrap();
+        assert!(
+            line.contains(" 1500 ") && line.contains(" 1000-2000 "),
+            "{line}"
+        );
     }
 
     fn measured(ticks: u64, wall_s: f64) -> dist::Measured {
