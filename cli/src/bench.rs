@@ -199,7 +199,7 @@ fn truncated(s: &Scenario, ticks: u64) -> Scenario {
 }
 
 /// A random domain in 1..=232 whose ports lie outside this machine's ephemeral port range
-/// ([`ros_shell::domain_port_clash`]; 100..=200 if that range cannot be read or leaves none).
+/// ([`ros_shell::ports::domain_port_clash`]; 100..=200 if that range cannot be read or leaves none).
 /// Inside it a node can find its port taken and open a second participant
 /// (`ros_shell::ports::open_participant`): the start-up it measures would include that.
 fn pick_domain() -> u16 {
@@ -208,9 +208,9 @@ fn pick_domain() -> u16 {
         .map(|d| d.subsec_nanos() as u64 ^ d.as_secs())
         .unwrap_or(0);
     let x = generate::Rng::new(nanos ^ ((std::process::id() as u64) << 32)).next_u64();
-    let safe: Vec<u16> = match ros_shell::ephemeral_ports() {
+    let safe: Vec<u16> = match ros_shell::ports::ephemeral_ports() {
         Some(e) => (1..=232)
-            .filter(|&d| ros_shell::port_clash_with(d, &e).is_none())
+            .filter(|&d| ros_shell::ports::port_clash_with(d, &e).is_none())
             .collect(),
         None => Vec::new(),
     };

@@ -34,7 +34,6 @@ use std::rc::Rc;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
-pub use ports::{domain_port_clash, domain_ports, ephemeral_ports, port_clash_with};
 pub use ros2_client;
 
 pub mod node;
