@@ -52,7 +52,7 @@ pub struct BenchArgs {
     /// process's share of a core and peak RSS at the control rate).
     #[arg(long)]
     no_realtime: bool,
-    /// Ticks of each distributed lattice run (default: 300 up to 16 agents, 100 above).
+    /// Ticks of each distributed lattice run (default: 1000 up to 32 agents, 100 above).
     #[arg(long)]
     ticks: Option<u64>,
     /// Ticks of the distributed paper run (default: the whole scenario, 3000).
@@ -187,9 +187,12 @@ fn measure(s: &Scenario, seconds: f64) -> InProcess {
     }
 }
 
-/// Ticks of the distributed run of a lattice of `n` agents.
+/// Ticks of the distributed run of a lattice of `n` agents: 1000 up to 32 agents (10 s of
+/// control at 100 Hz; a 32-agent run spends its first 2-3 s of ticks slower, while the
+/// discovery of the endpoints each node makes after the handshake goes on, so a run of 100
+/// ticks measured mostly that), 100 above (64 agents run ~13 ticks/s).
 fn lattice_ticks(n: usize, flag: Option<u64>) -> u64 {
-    flag.unwrap_or(if n <= 16 { 300 } else { 100 })
+    flag.unwrap_or(if n <= 32 { 1000 } else { 100 })
 }
 
 fn truncated(s: &Scenario, ticks: u64) -> Scenario {
@@ -611,7 +614,7 @@ fn report(
 
     let runs = rows.iter().map(|r| r.rates.len()).max().unwrap_or(0);
     out.push_str(&format!(
-        "throughput (ticks/s of the ticks only; dist: the run of median ticks/s of {runs}, range over all; RTF = ticks/s x control period; x3hops = distributed us/tick / 3-hop cost)\n",
+        "throughput (ticks/s of the ticks only; dist: the run of median ticks/s of {runs}, range over all; 2nd half: that run's ticks/s from its middle tick on; RTF = ticks/s x control period; x3hops = distributed us/tick / 3-hop cost)\n",
     ));
     let mut t = Table::new(&[
         "scenario",
@@ -620,6 +623,7 @@ fn report(
         "in-proc t/s",
         "dist t/s",
         "range",
+        "2nd half",
         "in/dist",
         "dist us/tick",
         "RTF in-proc",
@@ -642,6 +646,7 @@ fn report(
                 cells.extend([
                     sig(Some(m.ticks_per_s())),
                     rate_range(&r.rates),
+                    sig(m.stats.second_half_ticks_per_s),
                     sig(Some(ip / m.ticks_per_s())),
                     sig(Some(m.us_per_tick())),
                     sig(Some(ip * r.control_period)),
@@ -824,6 +829,7 @@ fn to_json(
                         "wall_s": m.wall_s,
                         "ticks_per_s": m.ticks_per_s(),
                         "ticks_per_s_runs": r.rates,
+                        "ticks_per_s_second_half": opt(s.second_half_ticks_per_s),
                         "us_per_tick": m.us_per_tick(),
                         "real_time_factor": m.ticks_per_s() * r.control_period,
                         "in_process_over_distributed": ip.ticks_per_s() / m.ticks_per_s(),
@@ -963,9 +969,9 @@ mod tests {
 
     #[test]
     fn lattice_ticks_default_by_size_and_flag_overrides() {
-        assert_eq!(lattice_ticks(4, None), 300);
-        assert_eq!(lattice_ticks(16, None), 300);
-        assert_eq!(lattice_ticks(32, None), 100);
+        assert_eq!(lattice_ticks(4, None), 1000);
+        assert_eq!(lattice_ticks(32, None), 1000);
+        assert_eq!(lattice_ticks(33, None), 100);
         assert_eq!(lattice_ticks(64, Some(7)), 7);
         let s = generate::lattice(4, 1);
         let t = truncated(&s, 300);

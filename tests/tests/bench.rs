@@ -82,6 +82,10 @@ fn a_small_bench_reports_every_run_and_the_median_one() {
             assert!(a["max_rss_kib"].as_u64().unwrap() > 1024, "{a}");
         }
         assert!(d["per_tick"]["published"].as_f64().unwrap() > 0.0, "{d:#}");
+        assert!(
+            d["ticks_per_s_second_half"].as_f64().unwrap() > 0.0,
+            "{d:#}"
+        );
     }
 
     let rt = &doc["realtime_paper"];

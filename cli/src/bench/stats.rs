@@ -22,6 +22,8 @@ pub struct NodeStats {
     pub received_bytes: u64,
     /// Total wall time per phase over the run [us].
     pub phase_us: BTreeMap<String, f64>,
+    /// The world's `extra.second_half_s`: wall time from tick `ticks / 2` to the last [s].
+    pub second_half_s: Option<f64>,
 }
 
 impl NodeStats {
@@ -54,6 +56,10 @@ pub fn parse_stats_line(line: &str) -> Option<NodeStats> {
         received: u("received"),
         received_bytes: u("received_bytes"),
         phase_us,
+        second_half_s: v
+            .get("extra")
+            .and_then(|e| e.get("second_half_s"))
+            .and_then(Value::as_f64),
     })
 }
 
@@ -98,6 +104,10 @@ pub struct RunStats {
     /// `None` also when every node counted 0 bytes (`FORMATION_STATS=1` not honoured).
     pub published_bytes_per_tick: Option<f64>,
     pub received_bytes_per_tick: Option<f64>,
+    /// Ticks per second over the second half of the run (from tick `ticks / 2` on), when the
+    /// world timed it: the rate once start-up transients (discovery of endpoints made after
+    /// the handshake, lines opening) are over.
+    pub second_half_ticks_per_s: Option<f64>,
 }
 
 /// Adds up the `STATS` lines of one run: `world` is the world's, `agents` one entry per agent
@@ -137,6 +147,10 @@ pub fn aggregate(world: Option<&NodeStats>, agents: &[Option<NodeStats>], ticks:
         received_per_tick: per_tick(|s| s.received),
         published_bytes_per_tick: nonzero(per_tick(|s| s.published_bytes)),
         received_bytes_per_tick: nonzero(per_tick(|s| s.received_bytes)),
+        second_half_ticks_per_s: world
+            .and_then(|w| w.second_half_s)
+            .filter(|s| *s > 0.0)
+            .map(|s| (ticks - ticks / 2) as f64 / s),
     }
 }
 
@@ -223,6 +237,28 @@ mod tests {
         assert_eq!(r.received_per_tick, Some(18.0));
         assert_eq!(r.published_bytes_per_tick, Some(3000.0));
         assert_eq!(r.received_bytes_per_tick, Some(2200.0));
+        assert_eq!(r.second_half_ticks_per_s, None); // the world's extra is null
+    }
+
+    #[test]
+    fn the_second_half_rate_comes_from_the_world() {
+        let w = parse_stats_line(&WORLD.replace(
+            r#""extra":null"#,
+            r#""extra":{"second_half_s":0.25,"lost":0}"#,
+        ))
+        .unwrap();
+        assert_eq!(w.second_half_s, Some(0.25));
+        // 101 ticks: from tick 50 on, 51 ticks in 0.25 s.
+        let r = aggregate(Some(&w), &[], 101);
+        assert_eq!(r.second_half_ticks_per_s, Some(204.0));
+        let zero = NodeStats {
+            second_half_s: Some(0.0),
+            ..w
+        };
+        assert_eq!(
+            aggregate(Some(&zero), &[], 101).second_half_ticks_per_s,
+            None
+        );
     }
 
     #[test]
