@@ -436,7 +436,14 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     let placement = setup.placement.describe();
     print!(
         "{}",
-        report(&rows, reference.as_ref(), distributed, domain, &placement)
+        report(
+            &rows,
+            reference.as_ref(),
+            distributed,
+            domain,
+            &placement,
+            a.runs
+        )
     );
     if let Some((r, period)) = &rt {
         print!("{}", realtime::render(r, *period));
@@ -550,12 +557,14 @@ fn exponent(n0: usize, c0: f64, n1: usize, c1: f64) -> f64 {
 }
 
 /// Every table of the output.
+/// The tables; `runs`: the distributed runs asked for per scenario.
 fn report(
     rows: &[Row],
     reference: Option<&Reference>,
     distributed: bool,
     domain: u16,
     placement: &str,
+    runs: u32,
 ) -> String {
     let mut out = String::new();
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
@@ -612,7 +621,6 @@ fn report(
         None => out.push_str("DDS reference: n/a\n\n"),
     }
 
-    let runs = rows.iter().map(|r| r.rates.len()).max().unwrap_or(0);
     out.push_str(&format!(
         "throughput (ticks/s of the ticks only; dist: the run of median ticks/s of {runs}, range over all; 2nd half: that run's ticks/s from its middle tick on; RTF = ticks/s x control period; x3hops = distributed us/tick / 3-hop cost)\n",
     ));
@@ -936,7 +944,7 @@ mod tests {
     fn the_throughput_table_shows_the_range_of_the_runs() {
         let mut r = row("paper", 4, Some(measured(3000, 2.0)));
         r.rates = vec![1500.0, 2000.0, 1000.0];
-        let text = report(&[r], None, true, 7, "placed by the kernel");
+        let text = report(&[r], None, true, 7, "placed by the kernel", 3);
         assert!(text.contains("the run of median ticks/s of 3"), "{text}");
         let line = text
             .lines()
@@ -985,7 +993,7 @@ mod tests {
             row("paper", 4, Some(measured(3000, 2.5))),
             row("lattice8", 8, None),
         ];
-        let text = report(&rows, None, true, 150, "p");
+        let text = report(&rows, None, true, 150, "p", 1);
         assert!(text.contains("DDS reference: n/a"), "{text}");
         let paper = text
             .lines()
@@ -1034,7 +1042,7 @@ mod tests {
             .unwrap();
         assert!((r - 3.0).abs() < 1e-9, "{r}");
         assert_eq!(doc["dds_reference"]["one_hop_us"]["p99"], 200.0);
-        let text = report(&rows, Some(&p), true, 150, "p");
+        let text = report(&rows, Some(&p), true, 150, "p", 1);
         assert!(text.contains("= 300 us (p99 600 us)"), "{text}");
     }
 

@@ -13,6 +13,7 @@
 
 use anyhow::Result;
 use ros2_client::Context;
+use std::collections::HashSet;
 
 /// The UDP ports RTPS gives ROS domain `domain` on this host: 7400 + 250 d and the 250 after
 /// it (port base 7400, domain gain 250; the multicast ports, then two unicast ports per
@@ -68,24 +69,34 @@ pub fn user_unicast_port(domain: u16, pid: u16) -> u32 {
     7400 + 250 * u32::from(domain) + 11 + 2 * u32::from(pid)
 }
 
-/// Whether this process has an IPv4 UDP socket bound to `port`: the socket inodes that
-/// `/proc/self/net/udp` lists on that local port, against the sockets among
-/// `/proc/self/fd`. `None` if either cannot be read.
-pub fn holds_udp_port(port: u32) -> Option<bool> {
-    let table = std::fs::read_to_string("/proc/self/net/udp").ok()?;
-    let inodes = udp_inodes(&table, port);
-    if inodes.is_empty() {
-        return Some(false);
-    }
+/// The inodes of this process's sockets (its `/proc/self/fd` links `socket:[N]`); `None` if
+/// they cannot be read.
+pub fn socket_inodes() -> Option<HashSet<u64>> {
     let fds = std::fs::read_dir("/proc/self/fd").ok()?;
-    let held = fds.flatten().any(|fd| {
-        std::fs::read_link(fd.path()).is_ok_and(|target| {
-            inodes
-                .iter()
-                .any(|i| target.to_string_lossy() == format!("socket:[{i}]"))
-        })
-    });
-    Some(held)
+    Some(
+        fds.flatten()
+            .filter_map(|fd| {
+                let target = std::fs::read_link(fd.path()).ok()?;
+                let t = target.to_str()?;
+                t.strip_prefix("socket:[")?.strip_suffix(']')?.parse().ok()
+            })
+            .collect(),
+    )
+}
+
+/// Whether this process has an IPv4 UDP socket bound to `port` that is not among `before`
+/// (socket inodes, [`socket_inodes`] taken earlier): one it opened since. The sockets
+/// `/proc/self/net/udp` lists on that local port, against this process's own. `None` if
+/// either cannot be read.
+pub fn holds_new_udp_port(port: u32, before: &HashSet<u64>) -> Option<bool> {
+    let table = std::fs::read_to_string("/proc/self/net/udp").ok()?;
+    let on_port = udp_inodes(&table, port);
+    let mine = socket_inodes()?;
+    Some(
+        on_port
+            .iter()
+            .any(|i| mine.contains(i) && !before.contains(i)),
+    )
 }
 
 /// The inodes of the sockets bound to local port `port` in a `/proc/net/udp` table (columns:
@@ -109,10 +120,12 @@ fn udp_inodes(table: &str, port: u32) -> Vec<u64> {
 pub const TRIES: usize = 4;
 
 /// A participant (a ros2-client [`Context`], made by `make`) on `domain` that listens on the
-/// user-traffic port it announces. While another socket holds the port of a new participant's
-/// id, that participant stays open, so that the next one takes the next id and its ports; the
-/// ones left behind are dropped (each tells its peers it is gone) once one got its port. After
-/// [`TRIES`] the last one is used, with an error in the log. `node` names the node in the log.
+/// user-traffic port it announces: a socket it opened holds the port of its participant id
+/// (a socket of this process that was there before, e.g. of a participant left behind, does
+/// not count). While another socket holds that port, the new participant stays open, so that
+/// the next one takes another id (the lowest free) and its ports; the ones left behind are
+/// dropped (each tells its peers it is gone) once one got its port. After [`TRIES`] the last
+/// one is used, with an error in the log. `node` names the node in the log.
 pub fn open_participant(
     node: &str,
     domain: u16,
@@ -120,11 +133,19 @@ pub fn open_participant(
 ) -> Result<Context> {
     let mut left_behind = Vec::new();
     loop {
+        let before = socket_inodes().unwrap_or_default();
         let context = make()?;
         let pid = context.domain_participant().participant_id();
         let port = user_unicast_port(domain, pid);
-        if holds_udp_port(port) != Some(false) {
-            return Ok(context);
+        match holds_new_udp_port(port, &before) {
+            Some(false) => {}
+            Some(true) => return Ok(context),
+            None => {
+                log::debug!(
+                    "{node}: /proc/self cannot be read: the DDS port {port} is not checked"
+                );
+                return Ok(context);
+            }
         }
         let clash = domain_port_clash(domain).map_or(String::new(), |m| format!("; {m}"));
         if left_behind.len() + 1 >= TRIES {
@@ -186,11 +207,15 @@ mod tests {
     }
 
     #[test]
-    fn this_process_holds_the_port_it_bound_and_not_others() {
+    fn only_a_socket_opened_since_counts_as_holding_the_port() {
+        let before = socket_inodes().expect("read /proc/self/fd");
         let mine = std::net::UdpSocket::bind("0.0.0.0:0").expect("bind any port");
         let port = u32::from(mine.local_addr().expect("local address").port());
-        assert_eq!(holds_udp_port(port), Some(true));
+        assert_eq!(holds_new_udp_port(port, &before), Some(true));
+        // Already there before (a participant left behind, another context): not new.
+        let now = socket_inodes().expect("read /proc/self/fd");
+        assert_eq!(holds_new_udp_port(port, &now), Some(false));
         drop(mine);
-        assert_eq!(holds_udp_port(port), Some(false));
+        assert_eq!(holds_new_udp_port(port, &before), Some(false));
     }
 }

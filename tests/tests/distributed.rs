@@ -256,8 +256,18 @@ fn a_node_whose_dds_port_is_taken_opens_another_participant_and_the_run_is_exact
     let mut warned = Vec::new();
     for e in std::fs::read_dir(out.join("logs")).unwrap().flatten() {
         let log = std::fs::read_to_string(e.path()).unwrap();
-        if log.contains("could not bind its user-traffic port 8161") {
-            assert!(log.contains("opening another participant"), "{log}");
+        // Only port 8161 is taken: a node meets it at most once, and its next participant
+        // gets its port (a check that always said "not held" would try 4 and give up).
+        let met: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains("could not bind its user-traffic port"))
+            .collect();
+        assert!(met.len() <= 1, "{log}");
+        if let Some(line) = met.first() {
+            assert!(
+                line.contains("port 8161") && line.contains("opening another participant"),
+                "{log}"
+            );
             warned.push(e.file_name());
         }
     }
