@@ -556,8 +556,7 @@ fn exponent(n0: usize, c0: f64, n1: usize, c1: f64) -> f64 {
     (c1 / c0).ln() / (n1 as f64 / n0 as f64).ln()
 }
 
-/// Every table of the output.
-/// The tables; `runs`: the distributed runs asked for per scenario.
+/// Every table of the output; `runs`: the distributed runs asked for per scenario.
 fn report(
     rows: &[Row],
     reference: Option<&Reference>,
