@@ -490,10 +490,15 @@ fn median_run(runs: Vec<dist::Measured>) -> Option<(dist::Measured, Vec<f64>)> {
 
 /// "LO-HI" of a row's runs' ticks/s ("-" for fewer than two).
 fn rate_range(rates: &[f64]) -> String {
-    match (max(rates), rates.iter().copied().reduce(f64::min)) {
-        (Some(hi), Some(lo)) if rates.len() > 1 => format!("{}-{}", sig(Some(lo)), sig(Some(hi))),
+    match span(rates, |x| sig(Some(x))) {
+        Some(r) if rates.len() > 1 => r,
         _ => "-".into(),
     }
+}
+
+/// "LO-HI" of `v`, each end formatted by `fmt`; `None` for no values.
+fn span(v: &[f64], fmt: impl Fn(f64) -> String) -> Option<String> {
+    Some(format!("{}-{}", fmt(min(v)?), fmt(max(v)?)))
 }
 
 /// A distributed run's measurement, or why it failed (said on stderr); `None`: interrupted.
@@ -532,6 +537,10 @@ fn mean(v: &[f64]) -> Option<f64> {
 
 fn max(v: &[f64]) -> Option<f64> {
     v.iter().copied().reduce(f64::max)
+}
+
+fn min(v: &[f64]) -> Option<f64> {
+    v.iter().copied().reduce(f64::min)
 }
 
 /// (CPU seconds, peak RSS MiB) of each agent process that was reaped.

@@ -19,7 +19,7 @@ impl Share {
     fn of(u: &Usage, total_s: f64) -> Share {
         Share {
             cpu_percent: 100.0 * u.cpu_s / total_s.max(1e-9),
-            max_rss_mib: u.max_rss_kib as f64 / 1024.0,
+            max_rss_mib: super::mib(u.max_rss_kib),
         }
     }
 }
@@ -35,13 +35,9 @@ pub fn shares(m: &Measured) -> (Vec<Share>, Option<Share>) {
     (agents, m.world.map(|u| Share::of(&u, m.total_s)))
 }
 
+/// "LO-HI" of the agents' figures with `digits` decimals ("n/a" for none).
 fn range(v: &[f64], digits: usize) -> String {
-    let lo = v.iter().copied().reduce(f64::min);
-    let hi = v.iter().copied().reduce(f64::max);
-    match (lo, hi) {
-        (Some(lo), Some(hi)) => format!("{}-{}", num(Some(lo), digits), num(Some(hi), digits)),
-        _ => "n/a".into(),
-    }
+    super::span(v, |x| num(Some(x), digits)).unwrap_or_else(|| "n/a".into())
 }
 
 /// The table of the realtime run (`Err`: why it failed).
