@@ -158,10 +158,10 @@ struct WorldNode {
     resend: nd::Resend,
     /// `/world/states` samples sent again.
     states_resent: u64,
-    /// Lockstep: when tick `ticks / 2` went out, then the wall time from it to the last tick
-    /// (the `STATS` line's `second_half_s`: the rate once start-up transients are over).
-    half_at: Option<Instant>,
-    second_half_s: Option<f64>,
+    /// Lockstep: the ticks from the middle one to the last, and their wall time [s] (the
+    /// `STATS` line's `second_half_ticks` and `second_half_s`: the rate once start-up
+    /// transients are over).
+    second_half: Option<(u64, f64)>,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -231,7 +231,8 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                     "rejected_wrenches": node.roster.rejected_total(),
                     "states_resent": node.states_resent,
                     "lost": summary.faults.as_ref().map_or(0, |f| f.lost.len()),
-                    "second_half_s": node.second_half_s,
+                    "second_half_ticks": node.second_half.map(|h| h.0),
+                    "second_half_s": node.second_half.map(|h| h.1),
                 }),
             );
             write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
@@ -394,8 +395,7 @@ impl WorldNode {
             last_states: None,
             resend: nd::Resend::default(),
             states_resent: 0,
-            half_at: None,
-            second_half_s: None,
+            second_half: None,
         })
     }
 
@@ -774,6 +774,8 @@ impl WorldNode {
         let mut revived = vec![false; n];
         let mut last_scan = Instant::now();
         let max_rate = self.sh.params.f64("max_rate");
+        let half = w.scenario().ticks() / 2;
+        let mut half_at = None;
         loop {
             let k = w.tick();
             if max_rate > 0.0 {
@@ -787,12 +789,12 @@ impl WorldNode {
             let mut lap = Instant::now();
             self.publish_tick(w)?;
             self.phases.lap(0, &mut lap);
-            if k == self.s.ticks() / 2 {
-                self.half_at = Some(lap);
+            if k == half {
+                half_at = Some(lap);
             }
             self.progress(w, t0, &mut last_progress, false);
             if w.done() {
-                self.second_half_s = self.half_at.map(|h| h.elapsed().as_secs_f64());
+                self.second_half = half_at.map(|h: Instant| (k - half, h.elapsed().as_secs_f64()));
                 self.progress(w, t0, &mut last_progress, true);
                 return Ok(());
             }

@@ -22,7 +22,9 @@ pub struct NodeStats {
     pub received_bytes: u64,
     /// Total wall time per phase over the run [us].
     pub phase_us: BTreeMap<String, f64>,
-    /// The world's `extra.second_half_s`: wall time from tick `ticks / 2` to the last [s].
+    /// The world's `extra.second_half_ticks` and `extra.second_half_s`: the ticks from the
+    /// middle one to the last, and their wall time [s].
+    pub second_half_ticks: Option<u64>,
     pub second_half_s: Option<f64>,
 }
 
@@ -39,6 +41,7 @@ pub fn parse_stats_line(line: &str) -> Option<NodeStats> {
     let json = line.trim().strip_prefix("STATS ")?;
     let v: Value = serde_json::from_str(json.trim()).ok()?;
     let u = |k: &str| v.get(k).and_then(Value::as_u64).unwrap_or(0);
+    let extra = |k: &str| v.get("extra").and_then(|e| e.get(k));
     let phase_us = v
         .get("phase_us")
         .and_then(Value::as_object)
@@ -56,10 +59,8 @@ pub fn parse_stats_line(line: &str) -> Option<NodeStats> {
         received: u("received"),
         received_bytes: u("received_bytes"),
         phase_us,
-        second_half_s: v
-            .get("extra")
-            .and_then(|e| e.get("second_half_s"))
-            .and_then(Value::as_f64),
+        second_half_ticks: extra("second_half_ticks").and_then(Value::as_u64),
+        second_half_s: extra("second_half_s").and_then(Value::as_f64),
     })
 }
 
@@ -104,7 +105,7 @@ pub struct RunStats {
     /// `None` also when every node counted 0 bytes (`FORMATION_STATS=1` not honoured).
     pub published_bytes_per_tick: Option<f64>,
     pub received_bytes_per_tick: Option<f64>,
-    /// Ticks per second over the second half of the run (from tick `ticks / 2` on), when the
+    /// Ticks per second over the second half of the run (from its middle tick on), when the
     /// world timed it: the rate once start-up transients (discovery of endpoints made after
     /// the handshake, lines opening) are over.
     pub second_half_ticks_per_s: Option<f64>,
@@ -148,9 +149,9 @@ pub fn aggregate(world: Option<&NodeStats>, agents: &[Option<NodeStats>], ticks:
         published_bytes_per_tick: nonzero(per_tick(|s| s.published_bytes)),
         received_bytes_per_tick: nonzero(per_tick(|s| s.received_bytes)),
         second_half_ticks_per_s: world
-            .and_then(|w| w.second_half_s)
-            .filter(|s| *s > 0.0)
-            .map(|s| (ticks - ticks / 2) as f64 / s),
+            .and_then(|w| Some((w.second_half_ticks?, w.second_half_s?)))
+            .filter(|&(_, s)| s > 0.0)
+            .map(|(n, s)| n as f64 / s),
     }
 }
 
@@ -244,7 +245,7 @@ mod tests {
     fn the_second_half_rate_comes_from_the_world() {
         let w = parse_stats_line(&WORLD.replace(
             r#""extra":null"#,
-            r#""extra":{"second_half_s":0.25,"lost":0}"#,
+            r#""extra":{"second_half_ticks":51,"second_half_s":0.25,"lost":0}"#,
         ))
         .unwrap();
         assert_eq!(w.second_half_s, Some(0.25));
