@@ -66,7 +66,7 @@ pub fn port_clash_with(domain: u16, ephemeral: &std::ops::RangeInclusive<u32>) -
 /// The unicast user-traffic port RTPS gives participant `pid` of `domain`:
 /// 7400 + 250 d + 11 + 2 p.
 pub fn user_unicast_port(domain: u16, pid: u16) -> u32 {
-    7400 + 250 * u32::from(domain) + 11 + 2 * u32::from(pid)
+    domain_ports(domain).start() + 11 + 2 * u32::from(pid)
 }
 
 /// The inodes of this process's sockets (its `/proc/self/fd` links `socket:[N]`); `None` if
