@@ -11,6 +11,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GradientTerm.msg"
   "msg/GradientTerms.msg"
   "msg/NodeStatus.msg"
+  "msg/SafetyAction.msg"
+  "msg/SafetyReport.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -14,10 +14,13 @@
 
 use anyhow::Result;
 use clap::Parser;
-use formation_core::control::{self, GradientTerm, Observation};
+use formation_core::control::{self, Gradient, GradientTerm, Observation};
+use formation_core::controller::Controller;
+use formation_core::safety::{Limits, Neighbour};
+use formation_core::safety_log::Record;
 use formation_core::{AgentId, Scenario};
 use formation_msgs::formation_msgs::{
-    AgentState as StateMsg, AgentStates, GradientTerms, NodeStatus,
+    AgentState as StateMsg, AgentStates, GradientTerms, NodeStatus, SafetyReport,
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
 use inbox::Inbox;
@@ -204,6 +207,18 @@ struct AgentNode {
     /// When my samples of a stalled lockstep tick go again (cycle: my terms sent -> the next
     /// tick's states).
     resend: nd::Resend,
+    /// My controller: Theorem 1 and, with law `safe`, the sampled-data law and safety layer.
+    controller: Controller,
+    /// Every agent's safety-layer planning constants (what my layer needs of a neighbour).
+    limits: Vec<Limits>,
+    /// What my safety layer did, for the end-of-run report.
+    safety: Vec<Record>,
+    /// Ticks the layer could not certify (it braked).
+    uncertified: u64,
+    safety_pub: Pub<SafetyReport>,
+    report_sent: bool,
+    /// Ticks I answered.
+    answered: u64,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -246,6 +261,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     node.report_counters();
     match result {
         Ok(End::Done) => {
+            node.send_safety_report();
             info!(
                 "{}: done after tick {}; fail-safe wrench on {} ticks; {} terms and {} u messages sent again; {} lines opened during the run",
                 node.name, node.last_tick, node.fail_safe_ticks, node.terms_resent, node.u_resent, node.lines_opened
@@ -348,7 +364,17 @@ impl AgentNode {
             sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::best_effort())?;
         let others: Vec<AgentId> = ids.iter().copied().filter(|&id| id != me).collect();
         let world_status = sh.subscription(names::WORLD_STATUS, qos::control())?;
+        let safety_pub = sh.publisher(names::SAFETY_REPORTS, qos::control())?;
+        let controller = Controller::new(&s, &s.agents[idx]);
+        let limits = s.agents.iter().map(|a| Limits::new(&s, a)).collect();
         Ok(AgentNode {
+            controller,
+            limits,
+            safety: Vec::new(),
+            uncertified: 0,
+            safety_pub,
+            report_sent: false,
+            answered: 0,
             s,
             clock,
             mode,
@@ -545,18 +571,91 @@ impl AgentNode {
         (Vec::new(), true)
     }
 
-    fn compute_u(
-        &self,
-        own_state: &StateMsg,
+    /// My wrench for tick k from the tick's states (`states[i]` of agent i, `None` where
+    /// missing) and the terms addressed to me (mine first, any order; summed in ascending
+    /// source id), through my controller: Theorem 1, then the safety layer (law `safe`) against
+    /// the agents I sense. `others_age`: the mean age of the other agents' terms [ticks].
+    /// What the layer did is kept for the end-of-run report.
+    fn command(
+        &mut self,
+        k: u64,
+        states: &[Option<&StateMsg>],
         mut terms: Vec<GradientTerm>,
         failed: bool,
+        others_age: f64,
     ) -> nalgebra::Vector6<f64> {
-        let own = nd::state_of(own_state);
-        if failed || !nd::state_is_finite(own_state) {
-            control::fail_safe(&self.s, self.me, &own)
-        } else {
+        let Some(own_msg) = states[self.idx] else {
+            return nalgebra::Vector6::zeros();
+        };
+        let own = nd::state_of(own_msg);
+        let params = &self.s.agents[self.idx];
+        let grad = (!failed && nd::state_is_finite(own_msg)).then(|| {
             terms.retain(|t| t.target == self.me);
-            control::control_input(&self.s, self.me, &own, &terms)
+            let own_term = terms
+                .iter()
+                .find(|t| t.source == self.me)
+                .map_or(nalgebra::Vector6::zeros(), |t| t.grad);
+            Gradient {
+                total: control::total_gradient(self.me, &terms),
+                own: own_term,
+                others_age,
+            }
+        });
+        // The agents I sense, by the sensing model itself (what my potential used).
+        let obs: Vec<Observation> = states
+            .iter()
+            .flatten()
+            .map(|m| nd::observation_of(m))
+            .collect();
+        let sensed: Vec<usize> = control::sensed(params, &own.x, &obs)
+            .iter()
+            .filter_map(|o| self.s.index_of(o.id))
+            .collect();
+        let neighbours: Vec<Neighbour<'_>> = sensed
+            .iter()
+            .filter_map(|&j| {
+                states[j].map(|m| Neighbour {
+                    params: &self.s.agents[j],
+                    limits: self.limits[j],
+                    state: nd::state_of(m),
+                })
+            })
+            .collect();
+        let outcome = self
+            .controller
+            .command(&self.s, params, &own, grad.as_ref(), &neighbours);
+        if let Some(r) = Record::of(k, self.me, &outcome) {
+            if r.acted() && !r.certified && self.uncertified == 0 {
+                warn!(
+                    "{}: tick {k}: the safety layer could not certify the step ({}); braking",
+                    self.name,
+                    r.force_binding.map_or("-".into(), |c| c.key())
+                );
+            }
+            if !r.certified {
+                self.uncertified += 1;
+            }
+            self.safety.push(r);
+        }
+        outcome.u
+    }
+
+    /// Sends my safety-layer records of the run to the world (once), when I have answered the
+    /// last tick of the run or the run ended.
+    fn send_safety_report(&mut self) {
+        if self.report_sent {
+            return;
+        }
+        self.report_sent = true;
+        let m = nd::safety_report_msg(&self.clock, self.me, self.answered, &self.safety);
+        match self.safety_pub.publish(m) {
+            Ok(()) => info!(
+                "{}: safety report sent: {} ticks answered, the layer acted on {} of them",
+                self.name,
+                self.answered,
+                self.safety.iter().filter(|r| r.acted()).count()
+            ),
+            Err(e) => warn!("{}: safety report not sent: {e:#}", self.name),
         }
     }
 
@@ -670,6 +769,10 @@ impl AgentNode {
         self.wrench_pub.publish(m.clone())?;
         self.last_u = Some(m);
         self.last_tick = k;
+        self.answered += 1;
+        if k + 1 >= self.s.ticks() {
+            self.send_safety_report();
+        }
         Ok(())
     }
 
@@ -1022,8 +1125,8 @@ impl AgentNode {
         }
         self.count_foreign_terms(got, st);
         self.phases.lap(2, lap);
-        let own_state = st[self.idx].clone().unwrap_or_default();
-        let u = self.compute_u(&own_state, all, failed);
+        let states: Vec<Option<&StateMsg>> = st.iter().map(Option::as_ref).collect();
+        let u = self.command(k, &states, all, failed, 0.0);
         self.publish_u(k, &u)?;
         self.phases.lap(3, lap);
         Ok(())
@@ -1206,19 +1309,29 @@ impl AgentNode {
     ) -> Result<(), Abort> {
         let k = p.tick;
         let mut all = p.own;
+        let (mut ages, mut used) = (0u64, 0u64);
         for id in &p.senders {
             let Some((m, _)) = other_terms.get(id) else {
                 continue;
             };
-            if k.saturating_sub(m.tick) <= max_terms_age {
+            let age = k.saturating_sub(m.tick);
+            if age <= max_terms_age {
                 if let Some(t) = self.inbox.usable_terms(m, self.me) {
                     all.extend(t);
+                    ages += age;
+                    used += 1;
                 }
             } else {
                 *stale_terms += 1;
             }
         }
-        let u = self.compute_u(&p.states[self.idx], all, p.failed);
+        let others_age = if used > 0 {
+            ages as f64 / used as f64
+        } else {
+            0.0
+        };
+        let states: Vec<Option<&StateMsg>> = p.states.iter().map(Some).collect();
+        let u = self.command(k, &states, all, p.failed, others_age);
         self.publish_u(k, &u)
     }
 }

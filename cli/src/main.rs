@@ -3,6 +3,8 @@
 
 mod affinity;
 mod bench;
+mod campaign;
+mod generate;
 mod launch;
 mod plot;
 mod progress;
@@ -42,6 +44,11 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Draw the figures of a finished run (paper Fig. 2-6 and the spec margins) into DIR/figures/.
     Plot(plot::PlotArgs),
+    /// Write a random scenario that passes `check` (reproducible from its seed).
+    Generate(generate::GenerateArgs),
+    /// Run many generated scenarios in several configurations (continuous-time reference,
+    /// sampled paper law, safety layer, delay, actuator bounds) and compare them.
+    Campaign(campaign::CampaignArgs),
 }
 
 #[derive(Args)]
@@ -76,6 +83,8 @@ fn main() -> ExitCode {
         Command::Launch(a) => launch::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Generate(a) => generate::run(a),
+        Command::Campaign(a) => campaign::run(a),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),
@@ -136,30 +145,36 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
             bar.update(w.tick(), w.time(), err, m.value, spec.key());
         }
     };
-    let (w, recorded) = match &a.record {
-        None => (sim::run(&s, on_tick), None),
+    let agents = sim::Agents::new(&s);
+    let (w, log, recorded) = match &a.record {
+        None => {
+            let (w, log) = sim::run_with(&s, agents, on_tick);
+            (w, log, None)
+        }
         Some(path) => {
             use formation_record as rec;
             let r = rec::Recorder::create(path, &rec::Options::default())?;
             rec::sim::describe_run(&r, &s, "in_process", "lockstep")?;
-            let w = rec::sim::simulate(&s, &r, on_tick)?;
-            (w, Some((path, r.finish()?)))
+            let (w, log) = rec::sim::simulate(&s, agents, &r, on_tick)?;
+            (w, log, Some((path, r.finish()?)))
         }
     };
     bar.finish();
-    let summary = w.summary(RunMeta {
+    let mut summary = w.summary(RunMeta {
         mode: "in_process".into(),
         clock: "lockstep".into(),
         wall_s: start.elapsed().as_secs_f64(),
         processes: 1,
     });
+    summary.safety = Some(log.summary(&s));
     write_file(&a.out.join("summary.json"), &summary.to_json_pretty())?;
     write_file(&a.out.join("scenario.yaml"), &s.to_yaml())?;
     write_file(&a.out.join("trajectory.csv"), &w.trajectory_csv())?;
+    write_file(&a.out.join("safety.csv"), &log.csv(&s))?;
     if !a.quiet {
         println!("{}", summary.table());
         println!(
-            "wrote {0}/summary.json, {0}/trajectory.csv and {0}/scenario.yaml",
+            "wrote {0}/summary.json, {0}/trajectory.csv, {0}/safety.csv and {0}/scenario.yaml",
             a.out.display()
         );
         if let Some((path, stats)) = &recorded {

@@ -118,9 +118,10 @@ pub fn control_input(
     control_from_total(s, params, state, &total_gradient(me, terms))
 }
 
-/// Theorem 1 given the summed gradient `g = grad_{x_i} P_i + sum_j grad_{x_i} P_j` (as
-/// [`total_gradient`] adds it): `u = -k v + g_i - J^-T g`; the fail-safe wrench at the
-/// representation singularity. [`control_input`] is this on the sum of its terms.
+/// Theorem 1 exactly as printed, given the summed gradient
+/// `g = grad_{x_i} P_i + sum_j grad_{x_i} P_j` (as [`total_gradient`] adds it):
+/// `u = -k v + g_i - J^-T g`; the fail-safe wrench at the representation singularity.
+/// [`control_input`] is this on the sum of its terms.
 pub fn control_from_total(
     s: &Scenario,
     params: &AgentParams,
@@ -136,6 +137,182 @@ pub fn control_from_total(
         force[0], force[1], force[2], torque[0], torque[1], torque[2],
     );
     -params.k * state.v + gravity_vector(s, params) + u_grad
+}
+
+/// An agent's summed gradient at one tick, as the sampled-data law needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gradient {
+    /// `grad_{x_i} P_i + sum_j grad_{x_i} P_j`, summed in ascending source id
+    /// ([`total_gradient`]).
+    pub total: Vector6<f64>,
+    /// `grad_{x_i} P_i` alone (this agent's own term).
+    pub own: Vector6<f64>,
+    /// The mean age of the other agents' terms in `total` [control periods]: 0 when every term
+    /// is of the tick computed (lockstep), about 1 when they arrive a period late.
+    pub others_age: f64,
+}
+
+impl Gradient {
+    /// Every term of this tick.
+    pub fn current(total: Vector6<f64>, own: Vector6<f64>) -> Gradient {
+        Gradient {
+            total,
+            own,
+            others_age: 0.0,
+        }
+    }
+}
+
+/// What the sampled-data law keeps of an agent's previous tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LastTick {
+    /// The agent's state x = [p; q] then.
+    pub x: Vector6<f64>,
+    /// Its summed gradient then, and its own term.
+    pub total: Vector6<f64>,
+    pub own: Vector6<f64>,
+}
+
+/// The curvature of the potential along an agent's recent steps, `(position, angles)`,
+/// measured from the change of its summed gradient over a step, `kappa = (g_k - g_{k-1}) .
+/// (x_k - x_{k-1}) / |x_k - x_{k-1}|^2` (0 where negative, or where the step is too small to
+/// tell). The agent's own term changes with this tick's step; the other agents' terms, when
+/// they arrive `a` periods late, change with the step `a` periods back, and are measured
+/// against it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Curvature {
+    /// Of the agent's own term.
+    pub own: (f64, f64),
+    /// Of the other agents' terms (what arrives late).
+    pub others: (f64, f64),
+}
+
+impl Curvature {
+    /// Of the whole sum.
+    pub fn total(&self) -> (f64, f64) {
+        (self.own.0 + self.others.0, self.own.1 + self.others.1)
+    }
+}
+
+/// How many past ticks [`curvature`] may look back.
+pub const HISTORY: usize = 4;
+
+/// [`Curvature`] from the agent's recent ticks (`history`, oldest first, at most [`HISTORY`])
+/// and this one.
+pub fn curvature(history: &[LastTick], x: &Vector6<f64>, grad: &Gradient) -> Curvature {
+    let n = history.len();
+    let Some(last) = history.last() else {
+        return Curvature::default();
+    };
+    let along = |dg: &Vector6<f64>, dx: &Vector6<f64>, r: std::ops::Range<usize>| {
+        let (mut num, mut den) = (0.0, 0.0);
+        for k in r {
+            num += dg[k] * dx[k];
+            den += dx[k] * dx[k];
+        }
+        if den > 1e-24 && num.is_finite() {
+            (num / den).max(0.0)
+        } else {
+            0.0
+        }
+    };
+    let d_own = grad.own - last.own;
+    let dx = x - last.x;
+    let own = (along(&d_own, &dx, 0..3), along(&d_own, &dx, 3..6));
+    let d_others = (grad.total - grad.own) - (last.total - last.own);
+    // The step the others' change answers to: `a` ticks back.
+    let a = (grad.others_age.round().max(0.0) as usize).min(n - 1);
+    let step = if a == 0 {
+        dx
+    } else {
+        history[n - a].x - history[n - a - 1].x
+    };
+    Curvature {
+        own,
+        others: (along(&d_others, &step, 0..3), along(&d_others, &step, 3..6)),
+    }
+}
+
+/// Theorem 1 made for a held step (law `safe`'s nominal wrench), given the curvature of the
+/// potential along the last step ([`curvature`]).
+///
+/// Held over a period T, a potential force evaluated at the start of the step does more work
+/// than the potential releases, `F(x) . dx - (P(x) - P(x + dx)) = kappa |dx|^2 / 2`, and near the
+/// barriers the curvature kappa is huge: at 100 Hz the surplus can match what the damping
+/// removes, and the formation circles for ever instead of converging (measured: the campaign's
+/// stalls). A term that arrives `a` periods late lags the motion, which acts as a negative
+/// damping `kappa_others a T`. So, for translation and for rotation:
+///
+/// * the gradient is scaled by `sigma = min(1, m / ((1 + a) kappa T^2))` (`I_min` for
+///   rotation): above that stiffness a held step overshoots, as gradient descent does with too
+///   long a step, and a delay halves the stable range;
+/// * a damping `c = sigma (kappa T / 2 + kappa_others a T)` is added, which removes the surplus
+///   again (`c |v|^2 T = sigma kappa |dx|^2 / 2`) and cancels the lag;
+/// * the damping gains `k + c` are capped at the deadbeat gain, `m / T` for translation and
+///   `I_j / T` about each principal axis: held over T, damping `-c v` scales the velocity by
+///   `1 - c T / m`; above `m / T` it overshoots, above `2 m / T` it diverges (a light body with
+///   a high gain, `k T / I_j` near 2, spins up under the printed law).
+///
+/// As T goes to 0 every change vanishes; with no measured curvature and gains below the caps
+/// this is exactly the printed law.
+pub fn sampled(
+    s: &Scenario,
+    params: &AgentParams,
+    state: &AgentState,
+    grad: &Gradient,
+    kappa: &Curvature,
+) -> Vector6<f64> {
+    let t = s.control_period;
+    let age = grad.others_age.max(0.0);
+    let scale = |inertia: f64, kappa: f64| {
+        let allowed = inertia / ((1.0 + age) * t * t);
+        if kappa > allowed {
+            allowed / kappa
+        } else {
+            1.0
+        }
+    };
+    let total = kappa.total();
+    let sigma = (
+        scale(params.mass, total.0),
+        scale(params.inertia.min(), total.1),
+    );
+    let extra = (
+        sigma.0 * (0.5 * total.0 + age * kappa.others.0) * t,
+        sigma.1 * (0.5 * total.1 + age * kappa.others.1) * t,
+    );
+    let damping = sampled_damping(s, params, state, extra);
+    let Some(inv) = j_q_inv(&state.angles()) else {
+        return damping + gravity_vector(s, params);
+    };
+    let g = &grad.total;
+    let force = -sigma.0 * Vector3::new(g[0], g[1], g[2]);
+    let torque = -sigma.1 * (inv.transpose() * Vector3::new(g[3], g[4], g[5]));
+    let u_grad = Vector6::new(
+        force[0], force[1], force[2], torque[0], torque[1], torque[2],
+    );
+    damping + gravity_vector(s, params) + u_grad
+}
+
+/// The damping of [`sampled`]: the gains `k + extra` capped at the deadbeat gains `m / T`
+/// and `I_j / T`. With no extra gain and below the caps this is exactly `-k v`.
+pub fn sampled_damping(
+    s: &Scenario,
+    params: &AgentParams,
+    state: &AgentState,
+    extra: (f64, f64),
+) -> Vector6<f64> {
+    let t = s.control_period;
+    let linear = (params.k + extra.0).min(params.mass / t);
+    let caps = params.inertia.map(|i| (params.k + extra.1).min(i / t));
+    if linear == params.k && caps.iter().all(|c| *c == params.k) {
+        return -params.k * state.v;
+    }
+    let f = -linear * state.linear_velocity();
+    let r = crate::geometry::rotation(&state.angles());
+    let tau =
+        -(r * nalgebra::Matrix3::from_diagonal(&caps) * r.transpose()) * state.angular_velocity();
+    Vector6::new(f[0], f[1], f[2], tau[0], tau[1], tau[2])
 }
 
 /// The fail-safe wrench: gravity compensation and velocity damping, no potential.

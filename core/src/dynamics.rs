@@ -110,6 +110,8 @@ mod tests {
             k: 60.0,
             p0: Vector3::zeros(),
             q0: Vector3::zeros(),
+            max_force: None,
+            max_torque: None,
         }
     }
 

@@ -8,16 +8,22 @@
 //! * [`scenario`]: the file format and the resolved model; [`validate`]: the paper's assumptions;
 //! * [`geometry`]: Euler angles, `J_q`, rotations; [`potential`]: gamma, beta, the navigation
 //!   potential and its gradients; [`control`]: Theorem 1, split per agent;
+//! * [`safety`]: the sampled-data safety layer; [`safety_log`]: what it did over a run;
 //! * [`dynamics`]: rigid bodies and RK4; [`monitor`]: the six specs; [`world`]: bodies + monitor +
 //!   recorder; [`sim`]: the in-process simulator; [`summary`]: `summary.json`.
 
+pub mod campaign;
 pub mod control;
+pub mod controller;
 pub mod dynamics;
 pub mod generate;
 pub mod geometry;
 pub mod grid;
 pub mod monitor;
 pub mod potential;
+pub mod reference;
+pub mod safety;
+pub mod safety_log;
 pub mod scenario;
 pub mod sim;
 pub mod state;

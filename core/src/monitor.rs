@@ -602,6 +602,8 @@ mod tests {
             k: 1.0,
             p0: Vector3::zeros(),
             q0: Vector3::zeros(),
+            max_force: None,
+            max_torque: None,
         };
         Scenario {
             name: "m".into(),
@@ -618,6 +620,8 @@ mod tests {
                 x_des: Vector6::zeros(),
             }],
             kappa: 1.0,
+            law: Default::default(),
+            safety: Default::default(),
             barriers: Barriers::default(),
             edge_index: Default::default(),
             t_final: 1.0,

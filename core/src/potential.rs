@@ -271,6 +271,8 @@ mod tests {
             k: 1.0,
             p0: Vector3::zeros(),
             q0: Vector3::zeros(),
+            max_force: None,
+            max_torque: None,
         }
     }
 
@@ -299,6 +301,8 @@ mod tests {
                 },
             ],
             kappa,
+            law: Default::default(),
+            safety: Default::default(),
             barriers: Barriers::default(),
             edge_index: Default::default(),
             t_final: 1.0,

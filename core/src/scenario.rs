@@ -124,6 +124,13 @@ pub struct AgentDefaultsFile {
     pub inertia: Option<[f64; 3]>,
     /// Velocity gain k_i of Theorem 1 [N s/m, N m s/rad].
     pub k: Option<f64>,
+    /// Actuator bound: the largest force norm ||f_i|| the body can exert [N] (unbounded if
+    /// absent). Must exceed m_i g, or the body cannot hover.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
+    /// Actuator bound: the largest torque norm ||tau_i|| [N m] (unbounded if absent).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_torque: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -141,6 +148,10 @@ pub struct AgentFile {
     pub mass: Option<f64>,
     pub inertia: Option<[f64; 3]>,
     pub k: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_torque: Option<f64>,
 }
 
 fn zero_angles() -> [Angle; 3] {
@@ -165,18 +176,100 @@ pub struct ControllerFile {
     /// Exponent kappa of the navigation function varphi = gamma / (gamma^kappa + beta)^(1/kappa).
     #[serde(default = "default_kappa")]
     pub kappa: f64,
+    /// Which control law the agents run: `safe` (Theorem 1 filtered by the sampled-data safety
+    /// layer, the default) or `paper` (Theorem 1 exactly as printed).
+    #[serde(default)]
+    pub law: Law,
+    /// Parameters of the sampled-data safety layer (used with `law: safe`).
+    #[serde(default)]
+    pub safety: SafetyParams,
 }
 
 impl Default for ControllerFile {
     fn default() -> Self {
         ControllerFile {
             kappa: default_kappa(),
+            law: Law::default(),
+            safety: SafetyParams::default(),
         }
     }
 }
 
 fn default_kappa() -> f64 {
     1.0
+}
+
+/// The control law the agents run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Law {
+    /// Theorem 1, then the sampled-data safety layer ([`crate::safety`]): u changes only where
+    /// the held step could leave the safe set.
+    #[default]
+    Safe,
+    /// Theorem 1 exactly as printed (continuous-time guarantees only).
+    Paper,
+}
+
+impl Law {
+    /// The name used in files and in `summary.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Law::Safe => "safe",
+            Law::Paper => "paper",
+        }
+    }
+}
+
+impl fmt::Display for Law {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Parameters of the sampled-data safety layer ([`crate::safety`]); the file block
+/// `controller.safety` and the resolved values are the same.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyParams {
+    /// Decay rate of the discrete barrier condition `h(k+1) >= (1 - decay) h(k)`, in (0, 1):
+    /// the largest fraction of a safety margin one control period may use up.
+    #[serde(default = "default_decay")]
+    pub decay: f64,
+    /// Braking deceleration [m/s^2] the layer plans with for an agent without `max_force`
+    /// (with one it is `max_force / m - g`, the most the actuator gives in every direction).
+    #[serde(default = "default_braking")]
+    pub braking: f64,
+    /// Angular braking [rad/s^2] for an agent without `max_torque` (the brake torque is this
+    /// times the smallest principal moment; with `max_torque` it is `max_torque`).
+    #[serde(default = "default_angular_braking")]
+    pub angular_braking: f64,
+    /// Bound on the latency from a state to the wrench computed from it taking effect [s],
+    /// beyond the zero-order hold itself (0 in lockstep; realtime over a network: the round
+    /// trip). The layer predicts its own motion and the others' over it.
+    #[serde(default)]
+    pub delay: f64,
+}
+
+impl Default for SafetyParams {
+    fn default() -> Self {
+        SafetyParams {
+            decay: default_decay(),
+            braking: default_braking(),
+            angular_braking: default_angular_braking(),
+            delay: 0.0,
+        }
+    }
+}
+
+fn default_decay() -> f64 {
+    0.5
+}
+fn default_braking() -> f64 {
+    2.0 * 9.81
+}
+fn default_angular_braking() -> f64 {
+    20.0
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -247,6 +340,10 @@ pub struct AgentParams {
     pub k: f64,
     pub p0: Vector3<f64>,
     pub q0: Vector3<f64>,
+    /// Actuator bound on ||f_i|| [N]; `None`: unbounded.
+    pub max_force: Option<f64>,
+    /// Actuator bound on ||tau_i|| [N m]; `None`: unbounded.
+    pub max_torque: Option<f64>,
 }
 
 /// A formation edge: the desired displacement x_i - x_j = x_des (positions then angles).
@@ -278,6 +375,10 @@ pub struct Scenario {
     pub agents: Vec<AgentParams>,
     pub edges: Vec<Edge>,
     pub kappa: f64,
+    /// The control law the agents run.
+    pub law: Law,
+    /// Parameters of the safety layer (`law: safe`).
+    pub safety: SafetyParams,
     /// Barrier switches; all on unless an ablation study turns one off (never from a file).
     pub barriers: crate::potential::Barriers,
     /// Cache of each agent's edges, built on first use of [`Scenario::edges_of`]: leave it
@@ -347,6 +448,8 @@ impl ScenarioFile {
                 k: p.k.or(d.k).unwrap_or(DEFAULT_K),
                 p0: Vector3::from(a.position),
                 q0: Vector3::new(a.orientation[0].0, a.orientation[1].0, a.orientation[2].0),
+                max_force: p.max_force.or(d.max_force),
+                max_torque: p.max_torque.or(d.max_torque),
             });
         }
         agents.sort_by_key(|a| a.id);
@@ -382,6 +485,8 @@ impl ScenarioFile {
             agents,
             edges,
             kappa: self.controller.kappa,
+            law: self.controller.law,
+            safety: self.controller.safety,
             barriers: Default::default(),
             edge_index: Default::default(),
             t_final: s.t_final,
@@ -467,6 +572,8 @@ impl Scenario {
                     mass: Some(a.mass),
                     inertia: Some(arr(&a.inertia)),
                     k: Some(a.k),
+                    max_force: a.max_force,
+                    max_torque: a.max_torque,
                 })
                 .collect(),
             edges: self
@@ -479,7 +586,11 @@ impl Scenario {
                     q_des: [Angle(e.x_des[3]), Angle(e.x_des[4]), Angle(e.x_des[5])],
                 })
                 .collect(),
-            controller: ControllerFile { kappa: self.kappa },
+            controller: ControllerFile {
+                kappa: self.kappa,
+                law: self.law,
+                safety: self.safety,
+            },
             simulation: SimulationFile {
                 t_final: self.t_final,
                 control_period: self.control_period,
@@ -501,7 +612,7 @@ impl fmt::Display for Scenario {
         write!(
             f,
             "scenario `{}`: {} agents, {} edges, {} obstacles, workspace radius {} m, \
-             t_final {} s, control period {} s ({} physics substeps), kappa {}",
+             t_final {} s, control period {} s ({} physics substeps), kappa {}, law {}",
             self.name,
             self.agents.len(),
             self.edges.len(),
@@ -510,7 +621,8 @@ impl fmt::Display for Scenario {
             self.t_final,
             self.control_period,
             self.substeps(),
-            self.kappa
+            self.kappa,
+            self.law
         )
     }
 }

@@ -2,6 +2,7 @@
 //! keys) and the human table printed at the end of a run.
 
 use crate::monitor::Spec;
+use crate::safety_log::SafetySummary;
 use crate::scenario::AgentId;
 use crate::world::World;
 use serde::Serialize;
@@ -40,6 +41,9 @@ pub struct Summary {
     /// Distributed runs: what went wrong on the wire and with the processes (absent in-process).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub faults: Option<Faults>,
+    /// What the sampled-data safety layer did (absent when the run did not say).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetySummary>,
 }
 
 /// What the world node saw go wrong during a distributed run (docs/faults.md).
@@ -149,6 +153,8 @@ pub struct AgentSummary {
     pub min_beta: f64,
     pub max_control_norm: f64,
     pub final_speed: f64,
+    /// Ticks at which the world clipped this agent's wrench to its actuator bounds.
+    pub actuator_clipped_ticks: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -224,6 +230,7 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
             min_beta: st.min_beta,
             max_control_norm: st.max_control_norm,
             final_speed: x.v.norm(),
+            actuator_clipped_ticks: st.clipped_ticks,
         })
         .collect();
     let max_final_speed = agents.iter().map(|a| a.final_speed).fold(0.0, f64::max);
@@ -268,6 +275,7 @@ pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
             .collect(),
         convergence,
         faults: None,
+        safety: None,
     }
 }
 
@@ -284,25 +292,55 @@ fn convergence(
     max_final_speed: f64,
     all_safe: bool,
 ) -> Convergence {
-    let tol = w.scenario().tolerance;
-    let t_final = w.scenario().t_final;
+    let s = w.scenario();
+    classify(&Ending {
+        tolerance: s.tolerance,
+        t_final: s.t_final,
+        error_history: w.error_history(),
+        formation_held,
+        max_final_error,
+        max_final_speed,
+        all_safe,
+    })
+}
+
+/// How a run ended, as [`classify`] needs it.
+#[derive(Debug, Clone, Copy)]
+pub struct Ending<'a> {
+    pub tolerance: f64,
+    pub t_final: f64,
+    /// The largest edge error at every control tick.
+    pub error_history: &'a [f64],
+    pub formation_held: bool,
+    pub max_final_error: f64,
+    pub max_final_speed: f64,
+    pub all_safe: bool,
+}
+
+/// Converged, stalled (at rest, or the largest edge error shrinking by less than
+/// [`STALL_PROGRESS`] over the last fifth of the run) or not settled (still improving).
+pub fn classify(e: &Ending<'_>) -> Convergence {
+    let (tol, t_final) = (e.tolerance, e.t_final);
+    let (max_final_error, max_final_speed) = (e.max_final_error, e.max_final_speed);
     let make = |converged: bool, status: &str, message: String| Convergence {
         converged,
         status: status.into(),
         message,
         max_final_speed,
     };
-    if formation_held {
+    if e.formation_held {
         return make(true, "converged", format!("every edge error below {tol:e}"));
     }
-    let after = if all_safe {
+    let after = if e.all_safe {
         String::new()
     } else {
         " after a safety spec was violated".to_string()
     };
-    let h = w.error_history();
+    let h = e.error_history;
     let earlier = h
-        .get(h.len() - h.len() / 5 - 1)
+        .len()
+        .checked_sub(h.len() / 5 + 1)
+        .and_then(|k| h.get(k))
         .copied()
         .unwrap_or(f64::NAN);
     let stalled_by_progress = max_final_error > STALL_PROGRESS * earlier;
@@ -456,6 +494,9 @@ impl Summary {
         }
         if !self.convergence.converged {
             let _ = writeln!(o, "  !! {}", self.convergence.message);
+        }
+        if let Some(safety) = &self.safety {
+            safety.table(&mut o);
         }
         if let Some(f) = self.faults.as_ref().filter(|f| !f.is_clean()) {
             f.table(&mut o);

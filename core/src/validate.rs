@@ -207,6 +207,7 @@ pub fn validate(file: &ScenarioFile, s: &Scenario) -> Report {
     let all_finite = v.check_finite();
     v.check_positive();
     v.check_timing();
+    v.check_actuators_and_safety();
     let graph_edges = v.check_structure();
     if all_finite {
         v.check_assumptions();
@@ -575,6 +576,122 @@ impl Validator<'_> {
             self.error(field, message);
         }
         ok
+    }
+
+    /// Actuator bounds (`max_force` must exceed the body's weight, or it cannot hover;
+    /// `max_torque` > 0) and the safety layer's parameters (`controller.safety`).
+    fn check_actuators_and_safety(&mut self) {
+        let (f, s) = (self.file, self.s);
+        let mut out: Vec<Finding> = Vec::new();
+        let finite_positive = |out: &mut Vec<Finding>, field: String, v: f64, what: &str| {
+            if !v.is_finite() || v <= 0.0 {
+                out.push(Finding::error(
+                    field,
+                    format!("{what} = {} must be a positive finite number", num(v)),
+                ));
+                false
+            } else {
+                true
+            }
+        };
+        let d = &f.agent_defaults;
+        if let Some(v) = d.max_force {
+            finite_positive(
+                &mut out,
+                "agent_defaults.max_force".into(),
+                v,
+                "max_force [N]",
+            );
+        }
+        if let Some(v) = d.max_torque {
+            finite_positive(
+                &mut out,
+                "agent_defaults.max_torque".into(),
+                v,
+                "max_torque [N m]",
+            );
+        }
+        for (k, a) in f.agents.iter().enumerate() {
+            if let Some(v) = a.max_force {
+                finite_positive(
+                    &mut out,
+                    format!("agents[{k}].max_force"),
+                    v,
+                    "max_force [N]",
+                );
+            }
+            if let Some(v) = a.max_torque {
+                finite_positive(
+                    &mut out,
+                    format!("agents[{k}].max_torque"),
+                    v,
+                    "max_torque [N m]",
+                );
+            }
+        }
+        // The resolved bound against the body's weight: name the field that set it.
+        for (k, a) in s.agents.iter().enumerate() {
+            let Some(fmax) = a.max_force.filter(|v| v.is_finite() && *v > 0.0) else {
+                continue;
+            };
+            let weight = a.mass * s.gravity;
+            if a.mass.is_finite() && fmax <= weight {
+                let own = self
+                    .file_index
+                    .as_ref()
+                    .and_then(|m| f.agents.get(m[k]))
+                    .is_some_and(|af| af.max_force.is_some());
+                let field = if own {
+                    format!("{}.max_force", self.agent_field(k))
+                } else {
+                    "agent_defaults.max_force".to_string()
+                };
+                out.push(Finding::error(
+                    field,
+                    format!(
+                        "max_force = {} N of agent {} does not exceed its weight m g = {} N: the \
+                         body could not hover, let alone brake; give more than {} N",
+                        num(fmax),
+                        a.id,
+                        num(weight),
+                        num(weight)
+                    ),
+                ));
+            }
+        }
+        let safety = &f.controller.safety;
+        if !(safety.decay.is_finite() && safety.decay > 0.0 && safety.decay < 1.0) {
+            out.push(Finding::error(
+                "controller.safety.decay",
+                format!(
+                    "decay = {} must lie in (0, 1): the share of a safety margin one control \
+                     period may use up (0.5 by default)",
+                    num(safety.decay)
+                ),
+            ));
+        }
+        finite_positive(
+            &mut out,
+            "controller.safety.braking".into(),
+            safety.braking,
+            "braking [m/s^2]",
+        );
+        finite_positive(
+            &mut out,
+            "controller.safety.angular_braking".into(),
+            safety.angular_braking,
+            "angular_braking [rad/s^2]",
+        );
+        if !(safety.delay.is_finite() && safety.delay >= 0.0) {
+            out.push(Finding::error(
+                "controller.safety.delay",
+                format!(
+                    "delay = {} s must be a finite number >= 0 (0 in lockstep)",
+                    num(safety.delay)
+                ),
+            ));
+        }
+        self.findings.extend(out);
     }
 
     /// Radii, masses, inertias, gains, kappa, periods, t_final and tolerance are > 0;

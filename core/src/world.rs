@@ -85,6 +85,9 @@ pub struct AgentStats {
     pub max_control_norm: f64,
     pub gamma: f64,
     pub beta: f64,
+    /// Ticks at which the wrench handed to the world exceeded the body's actuator bounds
+    /// (`max_force`, `max_torque`) and the world clipped it, as an actuator saturates.
+    pub clipped_ticks: u64,
 }
 
 /// A mismatch between the wrenches handed to [`World::step`] and the scenario.
@@ -160,6 +163,7 @@ impl World {
                     max_control_norm: 0.0,
                     gamma: f64::NAN,
                     beta: f64::NAN,
+                    clipped_ticks: 0,
                 };
                 s.agents.len()
             ],
@@ -175,6 +179,17 @@ impl World {
             checker: PeriodChecker::default(),
             evaluations: Evaluations::default(),
         }
+    }
+
+    /// The same world started from `states` instead of rest (one per agent, `s.agents` order;
+    /// ignored if the count differs): to study one step from any state.
+    pub fn with_states(mut self, states: &[AgentState]) -> World {
+        if states.len() == self.states.len() {
+            self.states = states.to_vec();
+            self.monitor = SpecMonitor::default();
+            self.margins = self.monitor.observe(&self.scenario, 0.0, &self.states);
+        }
+        self
     }
 
     /// Turns the per-tick trajectory recording off (large benchmarks).
@@ -264,6 +279,7 @@ impl World {
         if self.done() {
             return Err(StepError::Finished(self.tick));
         }
+        let u = &self.enforce_bounds(u);
         self.observe_tick(Some(u));
         let s = &self.scenario;
         let substeps = s.substeps();
@@ -299,6 +315,34 @@ impl World {
             self.observe_tick(None);
         }
         Ok(())
+    }
+
+    /// The wrenches as the actuators deliver them: a force or torque above the body's bound is
+    /// clipped to it (in norm, direction kept) and counted. A wrench within the bounds (what the
+    /// controllers command) is passed through unchanged, bit for bit.
+    fn enforce_bounds(&mut self, u: &[Vector6<f64>]) -> Vec<Vector6<f64>> {
+        let clip = |v: nalgebra::Vector3<f64>, bound: Option<f64>| match bound {
+            Some(b) if v.norm() > b => (v * (b / v.norm()), true),
+            _ => (v, false),
+        };
+        self.scenario
+            .agents
+            .iter()
+            .zip(u)
+            .zip(&mut self.stats)
+            .map(|((a, ui), st)| {
+                if a.max_force.is_none() && a.max_torque.is_none() {
+                    return *ui;
+                }
+                let (f, cf) = clip(ui.fixed_rows::<3>(0).into_owned(), a.max_force);
+                let (t, ct) = clip(ui.fixed_rows::<3>(3).into_owned(), a.max_torque);
+                if !(cf || ct) {
+                    return *ui;
+                }
+                st.clipped_ticks += 1;
+                Vector6::new(f[0], f[1], f[2], t[0], t[1], t[2])
+            })
+            .collect()
     }
 
     /// Evaluates gamma/beta of every agent on the true states, updates the statistics and,

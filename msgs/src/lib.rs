@@ -757,6 +757,33 @@ pub mod formation_msgs {
     }
     ros_message!(NodeStatus, "formation_msgs", "NodeStatus");
 
+    /// `formation_msgs/SafetyAction`: one tick where an agent's safety layer acted (see
+    /// `msg/SafetyAction.msg`).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SafetyAction {
+        pub tick: u64,
+        pub lambda_force: f64,
+        pub lambda_torque: f64,
+        pub force_limit: u8,
+        pub force_limit_index: u32,
+        pub torque_limit: u8,
+        pub torque_limit_index: u32,
+        pub certified: bool,
+        pub saturated: bool,
+    }
+    ros_message!(SafetyAction, "formation_msgs", "SafetyAction");
+
+    /// `formation_msgs/SafetyReport`: everything one agent's safety layer did in a run (see
+    /// `msg/SafetyReport.msg`).
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    pub struct SafetyReport {
+        pub header: Header,
+        pub id: u32,
+        pub ticks: u64,
+        pub actions: Vec<SafetyAction>,
+    }
+    ros_message!(SafetyReport, "formation_msgs", "SafetyReport");
+
     impl NodeStatus {
         pub const STARTING: u8 = 0;
         pub const READY: u8 = 1;

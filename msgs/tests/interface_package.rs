@@ -2,7 +2,7 @@
 //! and the standard types match their ROS 2 Jazzy definitions.
 
 use formation_msgs::formation_msgs::{
-    AgentState, AgentStates, GradientTerm, GradientTerms, NodeStatus,
+    AgentState, AgentStates, GradientTerm, GradientTerms, NodeStatus, SafetyAction, SafetyReport,
 };
 use formation_msgs::schema::{fields, msg_fields};
 use formation_msgs::{
@@ -84,6 +84,15 @@ fn custom_messages_match_their_msg_files() {
         &pkg_file("msg/GradientTerms.msg"),
     );
     check(&NodeStatus::default(), &pkg_file("msg/NodeStatus.msg"));
+    check(&SafetyAction::default(), &pkg_file("msg/SafetyAction.msg"));
+    check(
+        &SafetyReport {
+            header: header(),
+            actions: vec![SafetyAction::default()],
+            ..Default::default()
+        },
+        &pkg_file("msg/SafetyReport.msg"),
+    );
 }
 
 #[test]
@@ -126,7 +135,9 @@ fn every_msg_file_is_built_and_has_a_rust_type() {
             "AgentStates.msg",
             "GradientTerm.msg",
             "GradientTerms.msg",
-            "NodeStatus.msg"
+            "NodeStatus.msg",
+            "SafetyAction.msg",
+            "SafetyReport.msg"
         ]
     );
     let cmake = pkg_file("CMakeLists.txt");

@@ -19,6 +19,7 @@
 //! Text is drawn with DejaVu Sans compiled into the library (`fonts/`), so rendering needs no
 //! system fonts or fontconfig.
 
+pub mod campaign;
 pub mod data;
 mod figures;
 mod scene;

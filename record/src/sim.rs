@@ -8,8 +8,8 @@
 //!   `/clock`;
 //! * unless k is the final tick: what each `/agent_<j>` publishes for tick k,
 //!   `/agent_<j>/gradient_terms` (its terms, computed from every state exactly as `agent_node`
-//!   does) and `/agent_<j>/wrench` (u_j, from `formation_core::sim::controls`, the function the
-//!   simulator itself steps with).
+//!   does) and `/agent_<j>/wrench` (u_j, from `formation_core::sim::Agents::controls`, the function
+//!   the simulator itself steps with).
 //!
 //! So a run of T ticks records T + 1 states, odometries and clocks, and T gradient-term and
 //! wrench messages per agent. The world is stepped exactly as `formation_core::sim::run` steps
@@ -18,6 +18,7 @@
 use crate::{node::Topics, Recorder};
 use anyhow::{anyhow, Result};
 use formation_core::control;
+use formation_core::safety_log::SafetyLog;
 use formation_core::{sim, Scenario, World};
 use formation_msgs::rosgraph_msgs::Clock;
 use ros_shell::node as nd;
@@ -73,9 +74,14 @@ pub fn record_world_tick(
     rec.write(ros_shell::names::CLOCK, &Clock { clock: stamp }, stamp)
 }
 
-/// Runs the scenario in-process from t = 0 to t_final, recording every tick into `rec`;
-/// `on_tick` sees the world after every tick (as with `formation_core::sim::run`).
-pub fn simulate(s: &Scenario, rec: &Recorder, mut on_tick: impl FnMut(&World)) -> Result<World> {
+/// Runs the scenario in-process from t = 0 to t_final with `agents`, recording every tick into
+/// `rec`; `on_tick` sees the world after every tick (as with `formation_core::sim::run_with`).
+pub fn simulate(
+    s: &Scenario,
+    mut agents: sim::Agents,
+    rec: &Recorder,
+    mut on_tick: impl FnMut(&World),
+) -> Result<(World, SafetyLog)> {
     let clock = TickClock::new(s.control_period)?;
     let topics = Topics::new(s);
     let mut w = World::new(s);
@@ -97,12 +103,12 @@ pub fn simulate(s: &Scenario, rec: &Recorder, mut on_tick: impl FnMut(&World)) -
                 stamp,
             )?;
         }
-        let u = sim::controls(&w);
+        let u = agents.controls(&w);
         for (i, ui) in u.iter().enumerate() {
             rec.write(&topics.wrench[i], &nd::wrench_msg(&clock, k, ui), stamp)?;
         }
         w.step(&u).map_err(|e| anyhow!("{e}"))?;
         on_tick(&w);
     }
-    Ok(w)
+    Ok((w, agents.into_log()))
 }

@@ -211,7 +211,10 @@ fn recorded_simulation_is_the_simulation() {
     let rec = Recorder::create(&path, &Options::default()).unwrap();
     sim::describe_run(&rec, &s, "in_process", "lockstep").unwrap();
     let mut ticks_seen = 0;
-    let w = sim::simulate(&s, &rec, |_| ticks_seen += 1).unwrap();
+    let (w, _) = sim::simulate(&s, formation_core::sim::Agents::new(&s), &rec, |_| {
+        ticks_seen += 1
+    })
+    .unwrap();
     let stats = rec.finish().unwrap();
     let reference = core_sim::run(&s, |_| {});
     assert_eq!(w.trajectory_csv(), reference.trajectory_csv());
@@ -331,7 +334,7 @@ fn cost_of_recording_the_paper_run() {
             },
         )
         .unwrap();
-        let _ = sim::simulate(&s, &rec, |_| {}).unwrap();
+        let _ = sim::simulate(&s, formation_core::sim::Agents::new(&s), &rec, |_| {}).unwrap();
         let stats = rec.finish().unwrap();
         let dt = t0.elapsed().as_secs_f64();
         println!(

@@ -166,6 +166,9 @@ pub mod names {
     /// sender that senses it (the agents' control path; `gradient_terms` is for tools).
     pub const INCOMING_TERMS: &str = "incoming_terms";
     pub const STATUS: &str = "status";
+    /// `formation_msgs/SafetyReport`: each agent's safety-layer record of the run, sent once
+    /// at its end (every agent writes it, the world reads it).
+    pub const SAFETY_REPORTS: &str = "/safety_reports";
     /// The DDS topic name of a ROS topic (`/a/b` -> `rt/a/b`).
     pub fn dds_topic(ros_topic: &str) -> String {
         format!("rt/{}", ros_topic.trim_start_matches('/'))

@@ -3,6 +3,8 @@
 
 use anyhow::{anyhow, bail, Context as _, Result};
 use formation_core::control::{GradientTerm, Observation};
+use formation_core::safety::Constraint;
+use formation_core::safety_log::Record;
 use formation_core::{validate, AgentId, AgentState, Scenario};
 use formation_msgs::formation_msgs as fm;
 use formation_msgs::geometry_msgs::{Vector3, Wrench, WrenchStamped};
@@ -274,6 +276,74 @@ pub fn wrench_of(m: &WrenchStamped) -> Vector6<f64> {
     Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z)
 }
 
+/// Agent `id`'s safety-layer records of a run as a `formation_msgs/SafetyReport` (`ticks`: how
+/// many ticks it answered).
+pub fn safety_report_msg(
+    clock: &TickClock,
+    id: AgentId,
+    ticks: u64,
+    records: &[Record],
+) -> fm::SafetyReport {
+    let code = |c: Option<Constraint>| c.map_or((0, 0), Constraint::code);
+    fm::SafetyReport {
+        header: header(clock.stamp(ticks), "world"),
+        id,
+        ticks,
+        actions: records
+            .iter()
+            .map(|r| {
+                let (fk, fi) = code(r.force_binding);
+                let (tk, ti) = code(r.torque_binding);
+                fm::SafetyAction {
+                    tick: r.tick,
+                    lambda_force: r.lambda_force,
+                    lambda_torque: r.lambda_torque,
+                    force_limit: fk,
+                    force_limit_index: fi,
+                    torque_limit: tk,
+                    torque_limit_index: ti,
+                    certified: r.certified,
+                    saturated: r.saturated,
+                }
+            })
+            .collect(),
+    }
+}
+
+/// The records of a `SafetyReport`, or what is wrong with it (an unknown constraint code, a
+/// blend factor that is not a number in [0, 1]).
+pub fn safety_records(m: &fm::SafetyReport) -> Result<Vec<Record>, String> {
+    let limit = |kind: u8, index: u32, tick: u64| match kind {
+        0 => Ok(None),
+        k => Constraint::from_code(k, index)
+            .map(Some)
+            .ok_or_else(|| format!("tick {tick}: unknown constraint code {k}")),
+    };
+    m.actions
+        .iter()
+        .map(|a| {
+            for (name, v) in [
+                ("lambda_force", a.lambda_force),
+                ("lambda_torque", a.lambda_torque),
+            ] {
+                if !(0.0..=1.0).contains(&v) {
+                    return Err(format!("tick {}: {name} = {v}, not in [0, 1]", a.tick));
+                }
+            }
+            Ok(Record {
+                tick: a.tick,
+                id: m.id,
+                lambda_force: a.lambda_force,
+                lambda_torque: a.lambda_torque,
+                force_binding: limit(a.force_limit, a.force_limit_index, a.tick)?,
+                torque_binding: limit(a.torque_limit, a.torque_limit_index, a.tick)?,
+                certified: a.certified,
+                saturated: a.saturated,
+            })
+        })
+        .collect()
+}
+
 /// A `formation_msgs/NodeStatus`.
 pub fn status_msg(
     clock: &TickClock,
@@ -440,5 +510,62 @@ mod tests {
         assert!(contacts(&s, 0, &far).contains(&1));
         far[1].x[0] = far[0].x[0] + 1.51 * s.agents[0].sensing_radius;
         assert!(!contacts(&s, 0, &far).contains(&1));
+    }
+
+    /// Every constraint crosses the wire and back unchanged, the codes are those of
+    /// `msg/SafetyAction.msg`, and a report with an unknown code or a bad blend is refused.
+    #[test]
+    fn safety_reports_round_trip_and_refuse_nonsense() {
+        let all = [
+            None,
+            Some(Constraint::Agent(7)),
+            Some(Constraint::Obstacle(2)),
+            Some(Constraint::Boundary),
+            Some(Constraint::Edge(3)),
+            Some(Constraint::Reach),
+            Some(Constraint::Pitch),
+            Some(Constraint::Undefined),
+        ];
+        let records: Vec<Record> = all
+            .iter()
+            .enumerate()
+            .map(|(k, c)| Record {
+                tick: k as u64,
+                id: 4,
+                lambda_force: 0.25,
+                lambda_torque: 1.0,
+                force_binding: *c,
+                torque_binding: all[(k + 1) % all.len()],
+                certified: k != 3,
+                saturated: k == 5,
+            })
+            .collect();
+        let clock = TickClock::new(0.01).unwrap();
+        let m = safety_report_msg(&clock, 4, 100, &records);
+        assert_eq!(safety_records(&m), Ok(records));
+        let text = include_str!("../../msgs/msg/SafetyAction.msg");
+        for (name, c) in [
+            ("AGENT", Constraint::Agent(0)),
+            ("OBSTACLE", Constraint::Obstacle(0)),
+            ("BOUNDARY", Constraint::Boundary),
+            ("EDGE", Constraint::Edge(0)),
+            ("REACH", Constraint::Reach),
+            ("PITCH", Constraint::Pitch),
+            ("UNDEFINED", Constraint::Undefined),
+        ] {
+            assert!(
+                text.contains(&format!("uint8 {name}={}", c.code().0)),
+                "{name} is not {} in SafetyAction.msg",
+                c.code().0
+            );
+        }
+        let mut bad = m.clone();
+        bad.actions[1].force_limit = 99;
+        assert!(safety_records(&bad)
+            .unwrap_err()
+            .contains("unknown constraint code 99"));
+        let mut bad = m;
+        bad.actions[0].lambda_torque = f64::NAN;
+        assert!(safety_records(&bad).unwrap_err().contains("lambda_torque"));
     }
 }

@@ -16,9 +16,12 @@
 use anyhow::{anyhow, Context as _, Result};
 use clap::Parser;
 use formation_core::control;
+use formation_core::safety_log::{Record, SafetyLog};
 use formation_core::summary::RunMeta;
 use formation_core::{AgentId, Scenario, World};
-use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, NodeStatus};
+use formation_msgs::formation_msgs::{
+    AgentState as StateMsg, AgentStates, NodeStatus, SafetyReport,
+};
 use formation_msgs::geometry_msgs::WrenchStamped;
 use formation_msgs::nav_msgs::Odometry;
 use formation_msgs::rosgraph_msgs::Clock;
@@ -29,7 +32,7 @@ use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
 use ros_shell::stats::Phases;
-use ros_shell::{qos, GuidPrefix, Pub, Shell, Sub, TickClock};
+use ros_shell::{hex, qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use roster::{Offer, Roster};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -162,6 +165,8 @@ struct WorldNode {
     /// `STATS` line's `second_half_ticks` and `second_half_s`: the rate once start-up
     /// transients are over).
     second_half: Option<(u64, f64)>,
+    /// `/safety_reports`: each agent's safety-layer record, read at the end of the run.
+    safety_sub: Sub<SafetyReport>,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -216,6 +221,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 rec.complete_terms(&mut node.sh, args.clock, Duration::from_secs(2));
             }
             let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
+            let safety = node.collect_safety_reports(Duration::from_secs(3));
             let mut summary = w.summary(RunMeta {
                 mode: "distributed".into(),
                 clock: args.clock.as_str().into(),
@@ -223,6 +229,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 processes: node.ids.len() as u32 + 1,
             });
             summary.faults = Some(node.roster.faults());
+            summary.safety = Some(safety.summary(&node.s));
             ros_shell::stats::print_line(
                 "/world",
                 w.tick(),
@@ -237,6 +244,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
             );
             write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
             write(&args.out.join("trajectory.csv"), &w.trajectory_csv())?;
+            write(&args.out.join("safety.csv"), &safety.csv(&node.s))?;
             write(&args.out.join("scenario.yaml"), &node.s.to_yaml())?;
             let table = summary.table();
             write(&args.out.join("summary.txt"), &table)?;
@@ -360,6 +368,7 @@ impl WorldNode {
         let states_pub = sh.publisher(names::WORLD_STATES, qos::control())?;
         let clock_pub = sh.publisher(names::CLOCK, qos::tools())?;
         let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
+        let safety_sub = sh.subscription(names::SAFETY_REPORTS, qos::control())?;
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
         let roster = Roster::new(&ids, sh.params.f64("max_wrench"));
@@ -396,7 +405,77 @@ impl WorldNode {
             resend: nd::Resend::default(),
             states_resent: 0,
             second_half: None,
+            safety_sub,
         })
+    }
+
+    /// The agents' safety-layer records of the run: every agent's report from its controller
+    /// process, waited for up to `timeout` (agents not in the loop at the end are not waited
+    /// for; whoever did not report is listed as missing).
+    fn collect_safety_reports(&mut self, timeout: Duration) -> SafetyLog {
+        let n = self.ids.len();
+        let mut got: Vec<Option<Vec<Record>>> = vec![None; n];
+        let deadline = Instant::now() + timeout;
+        loop {
+            match self.safety_sub.take_all_from() {
+                Ok(reports) => {
+                    for (m, writer) in reports {
+                        let Some(i) = self.s.index_of(m.id) else {
+                            warn!("/world: a safety report for unknown agent {} ignored", m.id);
+                            continue;
+                        };
+                        if !self.roster.has_controller(i, &writer) {
+                            warn!(
+                                "/world: a safety report for /agent_{} from participant {}, not its controller: ignored",
+                                m.id,
+                                hex(&writer)
+                            );
+                            continue;
+                        }
+                        match nd::safety_records(&m) {
+                            Ok(r) => got[i] = Some(r),
+                            Err(e) => {
+                                warn!("/world: the safety report of /agent_{} refused: {e}", m.id)
+                            }
+                        }
+                    }
+                }
+                Err(e) => warn!("/world: reading safety reports: {e:#}"),
+            }
+            let waiting = (0..n).any(|i| got[i].is_none() && self.roster.is_active(i));
+            if !waiting || Instant::now() >= deadline {
+                break;
+            }
+            let _ = self.sh.wait(Duration::from_millis(20));
+        }
+        let mut log = SafetyLog::default();
+        let mut lost = self
+            .roster
+            .faults()
+            .lost
+            .into_iter()
+            .map(|e| e.id)
+            .collect::<Vec<_>>();
+        for (i, r) in got.into_iter().enumerate() {
+            match r {
+                Some(r) => log.merge(r),
+                None => log.missing.push(self.ids[i]),
+            }
+        }
+        // An agent that was lost and came back reports only what its last process did.
+        log.missing.append(&mut lost);
+        log.finish();
+        if !log.missing.is_empty() {
+            warn!(
+                "/world: no complete safety report from {}: their counts in summary.json are what arrived",
+                log.missing
+                    .iter()
+                    .map(|id| format!("/agent_{id}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        log
     }
 
     fn publish_status(&self, state: u8, tick: u64, message: impl Into<String>) {

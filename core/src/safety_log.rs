@@ -1,0 +1,272 @@
+//! What the safety layer did over a run: one record per agent and tick where it changed the
+//! wrench or an actuator bound clipped it, the per-agent totals of `summary.json` (`safety`),
+//! and `safety.csv`.
+//!
+//! In-process the simulator fills the log as it runs; distributed, every agent keeps its own and
+//! hands it to the world at the end of the run, which merges them ([`SafetyLog::merge`]).
+
+use crate::safety::{Constraint, Outcome};
+use crate::scenario::{AgentId, Law, Scenario};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+/// One tick of one agent where the layer acted or a bound clipped the nominal wrench.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Record {
+    pub tick: u64,
+    pub id: AgentId,
+    pub lambda_force: f64,
+    pub lambda_torque: f64,
+    pub force_binding: Option<Constraint>,
+    pub torque_binding: Option<Constraint>,
+    pub certified: bool,
+    pub saturated: bool,
+}
+
+impl Record {
+    /// The record of `outcome` at `tick`, if there is anything to record.
+    pub fn of(tick: u64, id: AgentId, outcome: &Outcome) -> Option<Record> {
+        (outcome.acted() || outcome.saturated).then_some(Record {
+            tick,
+            id,
+            lambda_force: outcome.lambda_force,
+            lambda_torque: outcome.lambda_torque,
+            force_binding: outcome.force_binding,
+            torque_binding: outcome.torque_binding,
+            certified: outcome.certified,
+            saturated: outcome.saturated,
+        })
+    }
+
+    /// Whether the layer changed the wrench (not only clipped it to a bound).
+    pub fn acted(&self) -> bool {
+        self.lambda_force < 1.0 || self.lambda_torque < 1.0 || !self.certified
+    }
+}
+
+/// The records of a run, in (tick, agent id) order once [`SafetyLog::finish`]ed.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SafetyLog {
+    pub records: Vec<Record>,
+    /// Agents whose records are missing (distributed: an agent that never handed in its log).
+    pub missing: Vec<AgentId>,
+}
+
+impl SafetyLog {
+    pub fn push(&mut self, record: Record) {
+        self.records.push(record);
+    }
+
+    /// Adds another agent's records (any order; call [`SafetyLog::finish`] after the last).
+    pub fn merge(&mut self, records: impl IntoIterator<Item = Record>) {
+        self.records.extend(records);
+    }
+
+    /// Sorts the records by tick, then agent id, and drops exact repeats (a report received
+    /// twice).
+    pub fn finish(&mut self) {
+        self.records.sort_by_key(|r| (r.tick, r.id));
+        self.records.dedup();
+        self.missing.sort_unstable();
+        self.missing.dedup();
+    }
+
+    /// The `safety` block of `summary.json`.
+    pub fn summary(&self, s: &Scenario) -> SafetySummary {
+        let period = s.control_period;
+        let mut agents: Vec<AgentSafety> = s
+            .agents
+            .iter()
+            .map(|a| AgentSafety {
+                id: a.id,
+                reported: !self.missing.contains(&a.id),
+                acted_ticks: 0,
+                uncertified_ticks: 0,
+                saturated_ticks: 0,
+                min_lambda_force: 1.0,
+                min_lambda_torque: 1.0,
+                first_acted_t: None,
+                bindings: BTreeMap::new(),
+            })
+            .collect();
+        for r in &self.records {
+            let Some(a) = s.index_of(r.id).map(|k| &mut agents[k]) else {
+                continue;
+            };
+            if r.saturated {
+                a.saturated_ticks += 1;
+            }
+            if !r.acted() {
+                continue;
+            }
+            a.acted_ticks += 1;
+            if !r.certified {
+                a.uncertified_ticks += 1;
+            }
+            a.min_lambda_force = a.min_lambda_force.min(r.lambda_force);
+            a.min_lambda_torque = a.min_lambda_torque.min(r.lambda_torque);
+            let t = r.tick as f64 * period;
+            a.first_acted_t = Some(a.first_acted_t.map_or(t, |f: f64| f.min(t)));
+            let mut bound = [r.force_binding, r.torque_binding];
+            if bound[0] == bound[1] {
+                bound[1] = None;
+            }
+            for c in bound.into_iter().flatten() {
+                *a.bindings.entry(c.key()).or_insert(0) += 1;
+            }
+        }
+        let total = |f: fn(&AgentSafety) -> u64| agents.iter().map(f).sum();
+        SafetySummary {
+            law: s.law.as_str().to_string(),
+            complete: self.missing.is_empty(),
+            acted_ticks: total(|a| a.acted_ticks),
+            uncertified_ticks: total(|a| a.uncertified_ticks),
+            saturated_ticks: total(|a| a.saturated_ticks),
+            agents,
+        }
+    }
+
+    /// `safety.csv`: one row per record (t, tick, agent, lambda_force, lambda_torque,
+    /// force_binding, torque_binding, certified, saturated). Floats in shortest round-trip form.
+    pub fn csv(&self, s: &Scenario) -> String {
+        let mut out = String::from(
+            "t,tick,agent,lambda_force,lambda_torque,force_binding,torque_binding,certified,saturated\n",
+        );
+        let key = |c: Option<Constraint>| c.map_or(String::new(), |c| c.key());
+        for r in &self.records {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{}",
+                r.tick as f64 * s.control_period,
+                r.tick,
+                r.id,
+                r.lambda_force,
+                r.lambda_torque,
+                key(r.force_binding),
+                key(r.torque_binding),
+                r.certified,
+                r.saturated
+            );
+        }
+        out
+    }
+}
+
+/// `summary.json`'s `safety`: what the layer did, per agent and in all.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SafetySummary {
+    /// `safe` (the layer on) or `paper` (Theorem 1 as printed; only the bounds clip).
+    pub law: String,
+    /// False when some agent's records never arrived (distributed).
+    pub complete: bool,
+    /// Agent-ticks where the layer changed the wrench.
+    pub acted_ticks: u64,
+    /// Agent-ticks it could not certify (a margin already used up when the step began): the
+    /// agent braked.
+    pub uncertified_ticks: u64,
+    /// Agent-ticks where an actuator bound clipped the nominal wrench.
+    pub saturated_ticks: u64,
+    pub agents: Vec<AgentSafety>,
+}
+
+/// One agent's part of [`SafetySummary`].
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct AgentSafety {
+    pub id: AgentId,
+    /// Whether this agent's records are in (distributed runs).
+    pub reported: bool,
+    pub acted_ticks: u64,
+    pub uncertified_ticks: u64,
+    pub saturated_ticks: u64,
+    /// Smallest share of the nominal force kept (1: never changed).
+    pub min_lambda_force: f64,
+    pub min_lambda_torque: f64,
+    /// When the layer first acted [s].
+    pub first_acted_t: Option<f64>,
+    /// How often each constraint limited the wrench (`agent_3`, `obstacle_0`, `boundary`,
+    /// `edge_2`, `reach`, `pitch`, `undefined`).
+    pub bindings: BTreeMap<String, u64>,
+}
+
+impl SafetySummary {
+    /// The lines of the human table.
+    pub fn table(&self, o: &mut String) {
+        if self.law == Law::Paper.as_str() {
+            let _ = writeln!(
+                o,
+                "\n  safety layer: off (law paper: Theorem 1 exactly as printed){}",
+                if self.saturated_ticks > 0 {
+                    format!(
+                        "; actuator bounds clipped the wrench on {} agent-ticks",
+                        self.saturated_ticks
+                    )
+                } else {
+                    String::new()
+                }
+            );
+            return;
+        }
+        if self.acted_ticks == 0 {
+            let _ = writeln!(
+                o,
+                "\n  safety layer: on, never acted (every held step of the nominal law was certified safe)"
+            );
+        } else {
+            let _ = writeln!(
+                o,
+                "\n  safety layer: acted on {} agent-ticks\n  agent   ticks   min lambda f/tau   first at   limited by",
+                self.acted_ticks
+            );
+            for a in self.agents.iter().filter(|a| a.acted_ticks > 0) {
+                let mut by: Vec<(&String, &u64)> = a.bindings.iter().collect();
+                by.sort_by(|x, y| y.1.cmp(x.1).then(x.0.cmp(y.0)));
+                let by: Vec<String> = by.iter().take(3).map(|(k, n)| format!("{k} {n}")).collect();
+                let _ = writeln!(
+                    o,
+                    "  {:>5}   {:>5}   {:>7.3} / {:<7.3}   {:>6.2} s   {}",
+                    a.id,
+                    a.acted_ticks,
+                    a.min_lambda_force,
+                    a.min_lambda_torque,
+                    a.first_acted_t.unwrap_or(f64::NAN),
+                    by.join(", ")
+                );
+            }
+        }
+        if self.saturated_ticks > 0 {
+            let _ = writeln!(
+                o,
+                "  actuator bounds clipped the nominal wrench on {} agent-ticks",
+                self.saturated_ticks
+            );
+        }
+        if self.uncertified_ticks > 0 {
+            let who: Vec<String> = self
+                .agents
+                .iter()
+                .filter(|a| a.uncertified_ticks > 0)
+                .map(|a| format!("{} ({} ticks)", a.id, a.uncertified_ticks))
+                .collect();
+            let _ = writeln!(
+                o,
+                "  !! the layer could NOT certify {} agent-ticks (a margin was already used up; the agent braked): agents {}",
+                self.uncertified_ticks,
+                who.join(", ")
+            );
+        }
+        if !self.complete {
+            let who: Vec<String> = self
+                .agents
+                .iter()
+                .filter(|a| !a.reported)
+                .map(|a| a.id.to_string())
+                .collect();
+            let _ = writeln!(
+                o,
+                "  !! the layer's records of agents {} never arrived: their counts above are unknown",
+                who.join(", ")
+            );
+        }
+    }
+}
