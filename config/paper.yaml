@@ -40,14 +40,20 @@ obstacles:
 # Values every agent takes unless the agent sets its own (same key, same meaning).
 # Optional block; radius and sensing_radius must be given here or on every agent, the others
 # fall back to built-in defaults (mass 20 kg, inertia [2.0, 2.5, 3.0] kg m^2, k 60).
-# The paper gives r_i and d_i only; mass, inertia and k are our choice (the controller does not
-# know them: the dynamics are unknown to it except gravity).
+# The paper gives r_i and d_i only; mass, inertia and k are our choice. Theorem 1 knows only
+# gravity of the dynamics; the default law's safety layer (controller.law: safe) also uses the
+# agent's own mass (translation under a held force is exactly predictable from it) and its
+# smallest principal moment (a bound on how fast it can pitch).
 agent_defaults:
   radius: 0.25             # r_i, body radius [m] (paper)
   sensing_radius: 5.0      # d_i, sensing range [m] (paper); Assumption 1: d_i > max (r_i + r_j)
   mass: 20.0               # m_i [kg] (our choice)
   inertia: [2.0, 2.5, 3.0] # principal moments diag(Ixx, Iyy, Izz) in the body frame [kg m^2] (our choice)
   k: 60.0                  # velocity gain k_i of Theorem 1 [N s/m and N m s/rad] (our choice)
+  # Actuator bounds, optional (absent: unbounded, as in the paper). The controller never
+  # commands more, and the world clips (and counts) anything above them.
+  # max_force: 800.0       # largest ||f_i|| [N]; must exceed m_i g (here 196.2 N), or the body cannot hover
+  # max_torque: 200.0      # largest ||tau_i|| [N m]
 
 # The agents. Required, at least 2. `id` is the paper's index i (unique, any u32).
 # position = p_i(0) [m]; orientation = q_i(0) = [phi, theta, psi] [rad], default [0, 0, 0];
@@ -102,7 +108,18 @@ edges:
 
 # Controller parameters shared by every agent. Optional block.
 controller:
-  kappa: 1.0               # exponent of varphi_i = gamma_i / (gamma_i^kappa + beta_i)^(1/kappa), > 0 (our choice)
+  kappa: 1.0               # exponent of varphi_i = gamma_i / (gamma_i^kappa + beta_i)^(1/kappa), > 0
+                           # (default 2, chosen by the campaign; 1 here: the paper's figures and the
+                           # independent reference values were made at 1)
+  law: safe                # safe (default): Theorem 1 made for a held step, then the sampled-data
+                           # safety layer; paper: Theorem 1 exactly as printed (docs/safety.md)
+  safety:                  # the safety layer (law: safe); the values below are the defaults
+    decay: 0.5             # share of a safety margin one control period may use up, in (0, 1)
+    braking: 19.62         # braking deceleration [m/s^2] planned with when an agent has no max_force
+                           # (with one: max_force / m - g)
+    angular_braking: 20.0  # angular braking [rad/s^2] (times the smallest moment) without max_torque
+    delay: 0.0             # latency bound [s] from a state to the wrench computed from it taking
+                           # effect, beyond the hold (0 in lockstep; realtime over a network: the round trip)
 
 # Simulation settings. Optional block; the values below are the defaults.
 simulation:

@@ -215,7 +215,9 @@ struct AgentNode {
     safety: Vec<Record>,
     /// Ticks the layer could not certify (it braked).
     uncertified: u64,
-    safety_pub: Pub<SafetyReport>,
+    /// `/safety_reports`, created once the handshake is done (an endpoint created during the
+    /// start-up flood of many participants risks RustDDS's deadlock; docs/distributed.md).
+    safety_pub: Option<Pub<SafetyReport>>,
     report_sent: bool,
     /// Ticks I answered.
     answered: u64,
@@ -254,6 +256,10 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     );
     let result = node
         .handshake(startup_timeout)
+        .and_then(|()| {
+            node.safety_pub = Some(node.sh.publisher(names::SAFETY_REPORTS, qos::control())?);
+            Ok(())
+        })
         .and_then(|()| match node.mode {
             ClockMode::Lockstep => node.lockstep(tick_timeout, startup_timeout),
             ClockMode::Realtime => node.realtime(tick_timeout, startup_timeout, max_terms_age),
@@ -364,7 +370,6 @@ impl AgentNode {
             sh.subscription(&agent_topic(me, names::INCOMING_TERMS), qos::best_effort())?;
         let others: Vec<AgentId> = ids.iter().copied().filter(|&id| id != me).collect();
         let world_status = sh.subscription(names::WORLD_STATUS, qos::control())?;
-        let safety_pub = sh.publisher(names::SAFETY_REPORTS, qos::control())?;
         let controller = Controller::new(&s, &s.agents[idx]);
         let limits = s.agents.iter().map(|a| Limits::new(&s, a)).collect();
         Ok(AgentNode {
@@ -372,7 +377,7 @@ impl AgentNode {
             limits,
             safety: Vec::new(),
             uncertified: 0,
-            safety_pub,
+            safety_pub: None,
             report_sent: false,
             answered: 0,
             s,
@@ -648,7 +653,14 @@ impl AgentNode {
         }
         self.report_sent = true;
         let m = nd::safety_report_msg(&self.clock, self.me, self.answered, &self.safety);
-        match self.safety_pub.publish(m) {
+        let Some(publisher) = &self.safety_pub else {
+            warn!(
+                "{}: safety report not sent: no publisher (start-up did not finish)",
+                self.name
+            );
+            return;
+        };
+        match publisher.publish(m) {
             Ok(()) => info!(
                 "{}: safety report sent: {} ticks answered, the layer acted on {} of them",
                 self.name,
@@ -880,6 +892,8 @@ impl AgentNode {
                 "terms_resent": self.terms_resent,
                 "u_resent": self.u_resent,
                 "lines_opened": self.lines_opened,
+                "safety_acted": self.safety.iter().filter(|r| r.acted()).count(),
+                "safety_uncertified": self.uncertified,
             }),
         );
     }

@@ -16,6 +16,7 @@
 //! column and holds measured results.
 
 mod dist;
+mod layer;
 mod pong;
 mod procs;
 mod realtime;
@@ -169,10 +170,11 @@ fn interrupted() -> bool {
 /// Steps `s` in-process until the budget is spent (or t_final), timing only the ticks.
 fn measure(s: &Scenario, seconds: f64) -> InProcess {
     let mut w = World::new(s).without_recording();
+    let mut agents = sim::Agents::new(s);
     let start = Instant::now();
     let mut ticks = 0;
     while !w.done() && (ticks < 20 || start.elapsed().as_secs_f64() < seconds) {
-        let u = sim::controls(&w);
+        let u = agents.controls(&w);
         if w.step(&u).is_err() {
             break;
         }
@@ -328,6 +330,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         });
     }
 
+    eprintln!("bench: the safety layer's cost (in-process)");
+    let layer_bench = layer::measure(a.seconds);
+
     let mut failed = false;
     let mut reference = None;
     let mut reference_error = None;
@@ -448,6 +453,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     if let Some((r, period)) = &rt {
         print!("{}", realtime::render(r, *period));
     }
+    print!("\n{}", layer_bench.report());
     if let Some(path) = &a.json {
         let mut doc = to_json(
             &rows,
@@ -459,6 +465,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             &placement,
         );
         doc["realtime_paper"] = realtime::to_json(rt.as_ref().map(|(r, _)| r));
+        doc["safety_layer"] = layer_bench.to_json();
         std::fs::write(path, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("cannot write {}", path.display()))?;
         println!("wrote {}", path.display());

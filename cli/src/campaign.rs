@@ -28,8 +28,8 @@ pub struct CampaignArgs {
     pub first_seed: u64,
     #[command(flatten)]
     pub spec: SpecArgs,
-    /// Values of kappa to run every seed at (comma-separated).
-    #[arg(long, default_value = "1", value_delimiter = ',')]
+    /// Values of kappa to run every seed at (comma-separated; the scenario default is 2).
+    #[arg(long, default_value = "2", value_delimiter = ',')]
     pub kappa: Vec<f64>,
     /// Configurations (comma-separated): ct (continuous-time reference), paper, safe, and
     /// either with _delay (one control period on the exchanged terms) and/or _bounds (4 g).
@@ -255,7 +255,7 @@ fn table(
     );
     let _ = writeln!(
         o,
-        "  {:<18} {:>5} {:>5} {:>7} {:>9} {:>8} {:>8} {:>16} {:>10} {:>10} {:>9} {:>8}",
+        "  {:<18} {:>5} {:>5} {:>7} {:>9} {:>8} {:>8} {:>16} {:>10} {:>10} {:>9} {:>8} {:>16}",
         "config",
         "kappa",
         "runs",
@@ -267,16 +267,21 @@ fn table(
         "|u| median",
         "|u| max",
         "layer on",
-        "uncert."
+        "uncert.",
+        "conv. vs ct"
     );
     for g in aggs {
         let first = match (g.first_violation_min, g.first_violation_median) {
             (Some(lo), Some(med)) => format!("{lo:.2}/{med:.2} s"),
             _ => "-".into(),
         };
+        let paired = match (g.converged_paired, g.ct_converged_paired) {
+            (Some(a), Some(b)) => format!("{} / {}", pct(a), pct(b)),
+            _ => "-".into(),
+        };
         let _ = writeln!(
             o,
-            "  {:<18} {:>5} {:>5} {:>7} {:>9} {:>8} {:>8} {:>16} {:>10.3e} {:>10.3e} {:>9} {:>8}",
+            "  {:<18} {:>5} {:>5} {:>7} {:>9} {:>8} {:>8} {:>16} {:>10.3e} {:>10.3e} {:>9} {:>8} {:>16}",
             g.config,
             g.kappa,
             g.runs,
@@ -292,7 +297,8 @@ fn table(
             } else {
                 "-".into()
             },
-            g.layer_uncertified_ticks
+            g.layer_uncertified_ticks,
+            paired
         );
     }
     let _ = writeln!(
@@ -300,7 +306,8 @@ fn table(
         "\n  safe: no collision, boundary, connectivity or singularity violation over the run; \
          1st violation: earliest/median time over the unsafe runs;\n  layer on: runs where the \
          safety layer changed u at least once; uncert.: agent-ticks it could not certify (the \
-         agent braked)."
+         agent braked);\n  conv. vs ct: converged, this configuration / the continuous-time \
+         reference, on the seeds where the reference is trusted (it ran and did not fail)."
     );
     for g in aggs.iter().filter(|g| !g.violations.is_empty()) {
         let v: Vec<String> = g
@@ -319,8 +326,10 @@ fn table(
     for g in aggs.iter().filter(|g| g.failed > 0) {
         let _ = writeln!(
             o,
-            "  {} (kappa {}): the reference integrator gave up on {} run(s) (counted as not converged)",
-            g.config, g.kappa, g.failed
+            "  {} (kappa {}): the reference could not be trusted on {} of {} run(s) (its Lyapunov \
+             function grew, or it crossed a margin the exact solution cannot cross, at every \
+             tolerance down to 1e-13): counted neither safe nor converged",
+            g.config, g.kappa, g.failed, g.runs
         );
     }
     let bad: Vec<&RunResult> = results
@@ -379,6 +388,7 @@ mod tests {
             layer_acted: 3,
             layer_uncertified: 1,
             saturated: 0,
+            world_clipped: 0,
             min_margins: vec![],
             wall_s: 0.1,
             failure: None,

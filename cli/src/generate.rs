@@ -78,7 +78,7 @@ pub struct GenerateArgs {
     #[command(flatten)]
     pub spec: SpecArgs,
     /// Exponent kappa of the navigation function.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = formation_core::scenario::DEFAULT_KAPPA)]
     pub kappa: f64,
     /// Actuator bounds of this many g on every agent (`max_force = G m g`; `max_torque` the
     /// same angular acceleration at the body's radius on its largest moment).

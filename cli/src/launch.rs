@@ -91,6 +91,10 @@ pub struct LaunchArgs {
     /// this launcher may use (the world on the first); `none` leaves them to the kernel.
     #[arg(long, value_enum, default_value_t = Affinity::Spread)]
     pub affinity: Affinity,
+    /// Override the scenario's control law: `safe` (Theorem 1 with the safety layer) or
+    /// `paper` (Theorem 1 exactly as printed). The nodes then run on OUT/scenario.input.yaml.
+    #[arg(long, value_parser = crate::generate::parse_law)]
+    pub law: Option<formation_core::scenario::Law>,
 }
 
 /// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
@@ -377,13 +381,29 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     let logs = args.out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     // A summary left from an earlier run in the same folder must not pass for this one.
-    for f in ["summary.json", "summary.txt", "trajectory.csv"] {
+    for f in [
+        "summary.json",
+        "summary.txt",
+        "trajectory.csv",
+        "safety.csv",
+    ] {
         let _ = std::fs::remove_file(args.out.join(f));
     }
     if let Some(r) = &args.record {
         let _ = std::fs::remove_file(r);
     }
-    let scenario = std::fs::canonicalize(&args.scenario).unwrap_or_else(|_| args.scenario.clone());
+    let input = match args.law {
+        Some(law) if law != s.law => {
+            let mut s = s.clone();
+            s.law = law;
+            let path = args.out.join("scenario.input.yaml");
+            std::fs::write(&path, s.to_yaml())
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            path
+        }
+        _ => args.scenario.clone(),
+    };
+    let scenario = std::fs::canonicalize(&input).unwrap_or(input);
     let scenario = scenario.display().to_string();
     let mut common = vec![
         "--scenario".to_string(),

@@ -71,6 +71,10 @@ struct SimulateArgs {
     /// gradient terms, clock) into FILE (MCAP, ROS 2 CDR; docs/recording.md).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// Override the scenario's control law: `safe` (Theorem 1 with the safety layer) or
+    /// `paper` (Theorem 1 exactly as printed: the paper's figures).
+    #[arg(long, value_parser = generate::parse_law)]
+    law: Option<formation_core::scenario::Law>,
 }
 
 /// Exit status: 0 all specs held, 1 a spec was violated or the formation did not converge,
@@ -133,6 +137,9 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
     if a.no_agent_barrier {
         s.barriers.agent = false;
         eprintln!("warning: inter-agent collision barriers are OFF (ablation study)");
+    }
+    if let Some(law) = a.law {
+        s.law = law;
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create output folder {}", a.out.display()))?;

@@ -133,3 +133,108 @@ fn simulate_writes_summary_and_trajectory_and_exits_by_the_specs() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `formation generate` writes a scenario that `check` accepts, the same for the same seed,
+/// another for another seed; bad settings are clear errors (exit 2).
+#[test]
+fn generate_writes_reproducible_valid_scenarios() {
+    let dir = tmp("generate");
+    std::fs::create_dir_all(&dir).unwrap();
+    let gen = |seed: &str, file: &str| {
+        let f = dir.join(file);
+        let out = formation()
+            .args(["generate", "--seed", seed, "--agents", "5-8", "--out"])
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read_to_string(&f).unwrap()
+    };
+    let a = gen("11", "a.yaml");
+    assert_eq!(a, gen("11", "b.yaml"));
+    assert_ne!(a, gen("12", "c.yaml"));
+    let check = formation()
+        .arg("check")
+        .arg(dir.join("a.yaml"))
+        .output()
+        .unwrap();
+    assert_eq!(
+        check.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let bounded = formation()
+        .args(["generate", "--seed", "3", "--bounds", "4", "--law", "paper"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&bounded.stdout);
+    assert!(
+        text.contains("max_force:") && text.contains("law: paper"),
+        "{text}"
+    );
+    for (args, needle) in [
+        (vec!["--agents", "1"], "need at least 2"),
+        (vec!["--agents", "5-3"], "low end is above the high end"),
+        (vec!["--graph", "star"], "unknown graph shape"),
+        (vec!["--bounds", "0.5"], "must be above 1 g"),
+    ] {
+        let out = formation()
+            .args(["generate", "--seed", "1"])
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// A tiny campaign end to end: the table, the JSON with every run, the figure; exit 0 since
+/// the layer kept every run safe.
+#[test]
+fn campaign_prints_writes_json_and_draws() {
+    let dir = tmp("campaign");
+    let out = formation()
+        .args([
+            "campaign",
+            "--seeds",
+            "3",
+            "--agents",
+            "3-5",
+            "--t-final",
+            "2",
+            "--configs",
+            "ct,paper,safe",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("campaign: 3 scenarios, 9 runs"), "{text}");
+    assert!(
+        text.contains("every run with the safety layer kept every safety spec"),
+        "{text}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("campaign.json")).unwrap()).unwrap();
+    assert_eq!(json["runs"].as_array().unwrap().len(), 9);
+    assert_eq!(json["aggregates"].as_array().unwrap().len(), 3);
+    assert!(json["aggregates"][2]["paired_runs"].as_u64().is_some());
+    let png = std::fs::read(dir.join("campaign.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert!(dir.join("campaign.svg").is_file());
+}

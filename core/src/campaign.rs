@@ -135,6 +135,9 @@ pub struct RunResult {
     pub layer_acted: u64,
     pub layer_uncertified: u64,
     pub saturated: u64,
+    /// Agent-ticks where the world had to clip a commanded wrench to the actuator bounds
+    /// (0: the controllers never commanded more than the bodies can give).
+    pub world_clipped: u64,
     /// Smallest margin of each safety spec (`agent_collision`, `obstacle_collision`,
     /// `workspace_boundary`, `connectivity`, `singularity`; null: nothing to measure).
     pub min_margins: Vec<Option<f64>>,
@@ -208,6 +211,7 @@ fn blank() -> RunResult {
         layer_acted: 0,
         layer_uncertified: 0,
         saturated: 0,
+        world_clipped: 0,
         min_margins: Vec::new(),
         wall_s: 0.0,
         failure: None,
@@ -267,6 +271,7 @@ fn run_sampled(s: &Scenario, term_delay: usize) -> RunResult {
         .iter()
         .map(|a| a.max_control_norm)
         .fold(0.0, f64::max);
+    r.world_clipped = w.stats().iter().map(|a| a.clipped_ticks).sum();
     let log = agents.into_log();
     let summary = log.summary(s);
     r.layer_acted = summary.acted_ticks;
@@ -286,10 +291,12 @@ fn run_reference(s: &Scenario) -> RunResult {
     judge(&mut r, s, &out.monitor, &out.error_history, speed);
     r.max_control_norm = out.max_control_norm;
     if let Some(f) = out.failure {
-        // Not resolved by the integrator: neither safe nor unsafe is known.
+        // Not resolved by the integrator: neither safe nor unsafe is known (the crossing it
+        // reports is in `failure`).
         r.status = "failed".into();
         r.converged = false;
         r.safe = false;
+        r.first_violation = None;
         r.failure = Some(f);
     }
     r
@@ -321,6 +328,12 @@ pub struct Aggregate {
     /// Violations by spec.
     pub violations: std::collections::BTreeMap<String, usize>,
     pub wall_s: f64,
+    /// The comparison with the continuous-time reference on the seeds where it is trusted
+    /// (`ct` ran and did not fail): how many such seeds, and the converged fraction of this
+    /// configuration and of the reference on them (`None` without a `ct` run).
+    pub paired_runs: usize,
+    pub converged_paired: Option<f64>,
+    pub ct_converged_paired: Option<f64>,
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -364,7 +377,26 @@ pub fn aggregate(results: &[RunResult]) -> Vec<Aggregate> {
                 }
             }
             let u: Vec<f64> = rs.iter().map(|r| r.max_control_norm).collect();
+            let reference = |r: &RunResult| {
+                results.iter().find(|c| {
+                    c.config == "ct"
+                        && c.seed == r.seed
+                        && c.kappa == r.kappa
+                        && c.failure.is_none()
+                })
+            };
+            let pairs: Vec<(&RunResult, &RunResult)> = rs
+                .iter()
+                .filter_map(|r| reference(r).map(|c| (*r, c)))
+                .collect();
+            let share = |f: &dyn Fn(&(&RunResult, &RunResult)) -> bool| {
+                (!pairs.is_empty())
+                    .then(|| pairs.iter().filter(|p| f(p)).count() as f64 / pairs.len() as f64)
+            };
             Aggregate {
+                paired_runs: pairs.len(),
+                converged_paired: share(&|p| p.0.converged),
+                ct_converged_paired: share(&|p| p.1.converged),
                 runs: rs.len(),
                 safe: frac(&|r| r.safe),
                 converged: frac(&|r| r.converged),

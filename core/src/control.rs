@@ -344,3 +344,166 @@ pub fn agent_terms(
         Err(e) => (Vec::new(), Some(e)),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::lattice;
+
+    fn one_agent() -> (Scenario, AgentState) {
+        let s = lattice(2, 1);
+        let st = AgentState {
+            x: Vector6::new(0.1, -0.2, 0.3, 0.2, -0.1, 0.4),
+            v: Vector6::new(0.5, -0.3, 0.2, 0.4, -0.2, 0.1),
+        };
+        (s, st)
+    }
+
+    /// Theorem 1's signs: the force opposes the position gradient, the torque is `-J^-T` of the
+    /// angle gradient, the damping opposes the velocity, gravity is compensated.
+    #[test]
+    fn theorem_1_signs() {
+        let (s, st) = one_agent();
+        let a = &s.agents[0];
+        let g = Vector6::new(1.0, -2.0, 3.0, 0.5, -0.25, 0.125);
+        let u = control_from_total(&s, a, &st, &g);
+        let inv = j_q_inv(&st.angles()).unwrap();
+        let tau = -(inv.transpose() * Vector3::new(0.5, -0.25, 0.125));
+        for c in 0..3 {
+            let weight = if c == 2 { a.mass * s.gravity } else { 0.0 };
+            assert!((u[c] - (-g[c] - a.k * st.v[c] + weight)).abs() < 1e-12);
+            assert!((u[3 + c] - (tau[c] - a.k * st.v[3 + c])).abs() < 1e-12);
+        }
+        // At rest with no gradient: exactly hover.
+        let rest = AgentState::at_rest(Vector3::zeros(), Vector3::zeros());
+        let hover = control_from_total(&s, a, &rest, &Vector6::zeros());
+        assert_eq!(
+            hover,
+            Vector6::new(0.0, 0.0, a.mass * s.gravity, 0.0, 0.0, 0.0)
+        );
+    }
+
+    /// The fail-safe wrench brakes and hovers: it opposes the velocity and carries the weight.
+    #[test]
+    fn fail_safe_brakes_and_hovers() {
+        let (s, st) = one_agent();
+        let a = &s.agents[0];
+        let u = fail_safe(&s, a.id, &st);
+        assert!(u[0] * st.v[0] < 0.0 && u[1] * st.v[1] < 0.0);
+        assert_eq!(u[2], -a.k * st.v[2] + a.mass * s.gravity);
+        assert!(u.fixed_rows::<3>(3).dot(&st.angular_velocity()) < 0.0);
+        assert_eq!(fail_safe(&s, 999, &st), Vector6::zeros());
+        // At the representation singularity Theorem 1 falls back to it.
+        let mut sing = st;
+        sing.x[4] = std::f64::consts::FRAC_PI_2;
+        assert_eq!(
+            control_from_total(&s, a, &sing, &Vector6::repeat(5.0)),
+            fail_safe(&s, a.id, &sing)
+        );
+    }
+
+    /// With nothing measured and gains below the deadbeat caps, the sampled law is the
+    /// printed law bit for bit; a gain above a cap is capped; a stiff potential is scaled so that
+    /// `sigma kappa T^2 = m` and the damping gains `sigma kappa T / 2`.
+    #[test]
+    fn the_sampled_law_reduces_to_the_printed_one_and_caps_what_a_held_step_cannot_follow() {
+        let (mut s, st) = one_agent();
+        let a = s.agents[0].clone();
+        let g = Vector6::new(1.0, -2.0, 3.0, 0.5, -0.25, 0.125);
+        let grad = Gradient::current(g, g);
+        let none = Curvature::default();
+        assert_eq!(
+            sampled(&s, &a, &st, &grad, &none),
+            control_from_total(&s, &a, &st, &g)
+        );
+
+        // A light body with a high gain: the rotational damping is capped at I_j / T.
+        let mut light = a.clone();
+        light.inertia = Vector3::new(0.2, 0.3, 0.4);
+        light.k = 100.0;
+        let d = sampled_damping(
+            &s,
+            &light,
+            &AgentState::at_rest(Vector3::zeros(), Vector3::zeros()),
+            (0.0, 0.0),
+        );
+        assert_eq!(d, Vector6::zeros());
+        let spin = AgentState {
+            x: Vector6::zeros(),
+            v: Vector6::new(0.0, 0.0, 0.0, 1.0, 1.0, 1.0),
+        };
+        let d = sampled_damping(&s, &light, &spin, (0.0, 0.0));
+        let t = s.control_period;
+        for (c, i) in [0.2, 0.3, 0.4].into_iter().enumerate() {
+            assert!((d[3 + c] + i / t).abs() < 1e-9, "axis {c}: {}", d[3 + c]);
+        }
+        assert!((d[0] + 0.0).abs() < 1e-12);
+
+        // A stiff potential along x: kappa T^2 = 4 m, so sigma = 1/4.
+        let kappa = Curvature {
+            own: (4.0 * a.mass / (t * t), 0.0),
+            others: (0.0, 0.0),
+        };
+        let still = AgentState::at_rest(Vector3::zeros(), Vector3::zeros());
+        let u = sampled(&s, &a, &still, &grad, &kappa);
+        assert!((u[0] - (-0.25 * g[0])).abs() < 1e-12, "{}", u[0]);
+        assert!((u[3] - control_from_total(&s, &a, &still, &g)[3]).abs() < 1e-12);
+        // Moving, it is damped by k + sigma kappa T / 2 (capped at m / T).
+        let moving = AgentState {
+            x: Vector6::zeros(),
+            v: Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        };
+        let u = sampled(&s, &a, &moving, &grad, &kappa);
+        let c = (a.k + 0.25 * kappa.own.0 * t / 2.0).min(a.mass / t);
+        assert!(
+            (u[0] - (-0.25 * g[0] - c)).abs() < 1e-9,
+            "{} vs {}",
+            u[0],
+            -0.25 * g[0] - c
+        );
+        // As T shrinks, the same curvature changes nothing.
+        s.control_period = 1e-6;
+        let u = sampled(&s, &a, &still, &grad, &kappa);
+        assert_eq!(u[0], -g[0]);
+    }
+
+    /// The curvature is read off the change of the summed gradient along the last step; the
+    /// others' part against the step their age points to.
+    #[test]
+    fn curvature_is_measured_along_the_step() {
+        let x0 = Vector6::zeros();
+        let x1 = Vector6::new(0.1, 0.0, 0.0, 0.0, 0.02, 0.0);
+        let x2 = Vector6::new(0.3, 0.0, 0.0, 0.0, 0.02, 0.0);
+        let tick = |x: Vector6<f64>, own: f64, others: f64| LastTick {
+            x,
+            total: Vector6::new(own + others, 0.0, 0.0, 0.0, 0.0, 0.0),
+            own: Vector6::new(own, 0.0, 0.0, 0.0, 0.0, 0.0),
+        };
+        // Own term stiffness 50 along x (5 over the 0.1 m step); others' 30 (3 over it).
+        let history = [tick(x0, 0.0, 0.0), tick(x1, 5.0, 3.0)];
+        let now = Gradient {
+            total: Vector6::new(15.0 + 6.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            own: Vector6::new(15.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            others_age: 0.0,
+        };
+        let k = curvature(&history, &x2, &now);
+        assert!((k.own.0 - 50.0).abs() < 1e-9, "{:?}", k);
+        assert!((k.others.0 - 15.0).abs() < 1e-9, "{:?}", k); // 3 over the 0.2 m step
+                                                              // A term one tick late is matched with the step one tick back (0.1 m): 30.
+        let late = Gradient {
+            others_age: 1.0,
+            ..now
+        };
+        let k = curvature(&history, &x2, &late);
+        assert!((k.others.0 - 30.0).abs() < 1e-9, "{:?}", k);
+        assert_eq!(k.own.1, 0.0);
+        // Negative curvature adds nothing; no history, nothing.
+        let soft = Gradient {
+            total: Vector6::new(-10.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            own: Vector6::new(-10.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            others_age: 0.0,
+        };
+        assert_eq!(curvature(&history, &x2, &soft).total(), (0.0, 0.0));
+        assert_eq!(curvature(&[], &x2, &now), Curvature::default());
+    }
+}

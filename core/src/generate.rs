@@ -254,7 +254,7 @@ impl Default for Spec {
             graphs: GraphShape::ALL.to_vec(),
             placements: Placement::ALL.to_vec(),
             heterogeneous: 0.5,
-            kappa: 1.0,
+            kappa: crate::scenario::DEFAULT_KAPPA,
             t_final: 30.0,
             control_period: 0.01,
         }
@@ -475,7 +475,8 @@ fn bodies(draw: &Draw, rng: &mut Rng) -> Vec<AgentParams> {
             mass * rng.uniform(0.02, 0.15),
         ];
         i.sort_by(f64::total_cmp);
-        i[2] = i[2].min(i[0] + i[1]);
+        // A hair inside the triangle inequality, so that no rounding of a scaled copy breaks it.
+        i[2] = i[2].min(0.98 * (i[0] + i[1]));
         AgentParams {
             id: 0,
             radius,
@@ -735,7 +736,7 @@ mod tests {
             assert_eq!(back, s, "seed {seed}");
             assert!((3..=16).contains(&s.agents.len()));
             assert!(s.obstacles.len() <= 4);
-            names.insert(s.name.split('_').skip(3).next().unwrap_or("").to_string());
+            names.insert(s.name.split('_').nth(3).unwrap_or("").to_string());
             sizes.insert(s.agents.len());
         }
         assert!(sizes.len() > 5, "{sizes:?}");

@@ -1,5 +1,6 @@
 //! The sampled-data safety layer: what keeps the paper's guarantees at the rate the system
 //! really runs (a zero-order hold of one control period, bounded actuators, a latency bound).
+//! docs/safety.md has the derivation, what is proven and what is measured.
 //!
 //! The paper's law (Theorem 1) is safe in continuous time. Sampled, it is not: the wrench is
 //! held for a period `T`, and near a barrier the potential's gradient is so steep that one held
@@ -7,14 +8,14 @@
 //! step could leave the safe set, and it does so from what the agent itself knows: its own state
 //! and parameters, the states of the agents it senses, the static map.
 //!
-//! # The guarantee (translation)
+//! # Translation
 //!
 //! Over a held step a body's translation is exactly predictable from its mass: with the force
 //! `f` held, `p(t) = p + v t + a t^2 / 2`, `a = f / m - g e3` (the world's RK4 is exact on this).
 //! Every agent plans with a braking deceleration `a_b` (its `max_force / m - g`, or the scenario's
-//! `controller.safety.braking`) and its *stopping reach* `D(v) = |v|^2 / (2 a_b) + |v| T / 2`:
-//! how far it can still travel if it brakes from now on under a zero-order hold. For every
-//! constraint there is a margin `h`:
+//! `controller.safety.braking`) and its *stopping reach* `D(v) = |v|^2 / (2 a_b) + |v| t_r`
+//! (`t_r` = [`Limits::reaction`]): how far it can still travel if it brakes from now on under a
+//! zero-order hold. For every constraint there is a margin `h`:
 //!
 //! * agents i, j sensing each other (`|p_i - p_j| < min(d_i, d_j)`):
 //!   `h = |p_i - p_j| - r_i - r_j - D_i - D_j`, shared half and half;
@@ -27,7 +28,7 @@
 //! Each agent picks its force so that over the step its own share of every margin holds at every
 //! instant and `h(k+1) >= (1 - decay) h(k)` at the end (a discrete-time control barrier
 //! function, Agrawal and Sreenath 2017, with the pairwise split of Wang, Ames and Egerstedt 2017).
-//! Braking always satisfies these (proven in the unit tests' algebra and in docs/safety.md), so
+//! Braking (at `a_b` or harder, never past rest within the step) always satisfies these, so
 //! starting from `h > 0` every margin stays positive at every instant: the specs hold for any
 //! nominal wrench, however stiff. The layer blends the nominal force with braking,
 //! `f = lambda f_nom + (1 - lambda) f_brake`, with the largest `lambda` in [0, 1] that passes
@@ -37,7 +38,7 @@
 //!
 //! The angular momentum `L = I_w omega` obeys `dL/dt = tau` exactly, `|thetadot| <= |omega|` and
 //! `|omega| <= |L| / I_min`; so the pitch moves at most `T (|L| + |L'|) / (2 I_min)` over a step.
-//! The same construction with the stopping angle `S(L) = |L|^2 / (2 tau_b I_min) + |L| T / (2 I_min)`
+//! The same construction with the stopping angle `S(L) = |L|^2 / (2 tau_b I_min) + |L| t_r / I_min`
 //! and `h = pi/2 - |theta| - S(L)` blends the nominal torque with a brake torque.
 //!
 //! # Where it cannot certify
@@ -277,20 +278,11 @@ fn wrench(f: &Vector3<f64>, t: &Vector3<f64>) -> Vector6<f64> {
     Vector6::new(f[0], f[1], f[2], t[0], t[1], t[2])
 }
 
-/// The braking acceleration of the plan: `-a_b v/|v|`, or `-v/T` when the body stops within
-/// the period (a constant deceleration held longer would reverse it).
-fn brake_acceleration(v: &Vector3<f64>, a_b: f64, period: f64) -> Vector3<f64> {
-    let speed = v.norm();
-    if speed >= a_b * period {
-        -v * (a_b / speed)
-    } else {
-        -v / period
-    }
-}
-
 /// The brake the layer blends towards: along `-v/|v|` at the plan's rate `a_b`, or harder where
 /// the nominal itself decelerates harder (`nominal . v/|v| < -a_b`), up to `limit` (what the
-/// actuator gives in that direction) and never past rest within the period.
+/// actuator gives in that direction), and never past rest within the period (`-v/T` when the
+/// body stops within it: a constant deceleration held longer would reverse it). With a zero
+/// nominal it is the plan's own brake.
 ///
 /// A brake weaker than the nominal's own deceleration would let the body climb further into a
 /// barrier than the nominal would: the potential rises faster than the brake removes kinetic
@@ -331,10 +323,16 @@ fn decel_limit(dir: &Vector3<f64>, gravity: f64, reach: f64) -> f64 {
 /// any state whose margins are positive (module docs).
 pub fn brake(s: &Scenario, me: &AgentParams, limits: &Limits, own: &AgentState) -> Vector6<f64> {
     let t = s.control_period;
-    let a = brake_acceleration(&own.linear_velocity(), limits.braking, t);
+    let a = brake_towards(
+        &own.linear_velocity(),
+        &Vector3::zeros(),
+        limits.braking,
+        f64::INFINITY,
+        t,
+    );
     let f = me.mass * (a + Vector3::new(0.0, 0.0, s.gravity));
     let l = momentum(me, own);
-    let tau = brake_acceleration(&l, limits.brake_torque, t);
+    let tau = brake_towards(&l, &Vector3::zeros(), limits.brake_torque, f64::INFINITY, t);
     wrench(&f, &tau)
 }
 
@@ -957,7 +955,7 @@ mod tests {
                 let nb = neighbours(&s, &limits, &start, i);
                 let rules = force_rules(&s, &s.agents[i], &limits[i], &start[i], &nb).unwrap();
                 let v = start[i].linear_velocity();
-                let a = brake_acceleration(&v, limits[i].braking, s.control_period);
+                let a = brake_towards(&v, &Vector3::zeros(), limits[i].braking, f64::INFINITY, s.control_period);
                 let m = Motion::new(Step { v, a, period: s.control_period }, &limits[i]);
                 for (c, r) in &rules {
                     prop_assert!(r.holds(&m), "braking fails {c:?} for agent {i}");

@@ -270,3 +270,66 @@ impl SafetySummary {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::lattice;
+
+    fn record(tick: u64, id: AgentId, lambda: f64, certified: bool, saturated: bool) -> Record {
+        Record {
+            tick,
+            id,
+            lambda_force: lambda,
+            lambda_torque: 1.0,
+            force_binding: Some(Constraint::Agent(2)),
+            torque_binding: None,
+            certified,
+            saturated,
+        }
+    }
+
+    /// Merged reports in any order, a repeated one, a missing agent: the totals per agent, the
+    /// first time, the bindings, and the table's warnings.
+    #[test]
+    fn summary_counts_per_agent_and_says_what_is_missing() {
+        let s = lattice(3, 1);
+        let mut log = SafetyLog::default();
+        log.merge([
+            record(5, 2, 0.5, true, false),
+            record(3, 2, 0.2, false, false),
+        ]);
+        log.merge([
+            record(4, 1, 1.0, true, true),
+            record(5, 2, 0.5, true, false),
+        ]);
+        log.missing.push(3);
+        log.finish();
+        assert_eq!(log.records.len(), 3, "the repeat is dropped");
+        assert_eq!(log.records[0].tick, 3);
+        let sum = log.summary(&s);
+        assert_eq!(
+            (sum.acted_ticks, sum.uncertified_ticks, sum.saturated_ticks),
+            (2, 1, 1)
+        );
+        assert!(!sum.complete);
+        let a2 = &sum.agents[1];
+        assert_eq!((a2.acted_ticks, a2.uncertified_ticks), (2, 1));
+        assert_eq!(a2.min_lambda_force, 0.2);
+        assert!((a2.first_acted_t.unwrap() - 0.03).abs() < 1e-12);
+        assert_eq!(a2.bindings.get("agent_2"), Some(&2));
+        assert_eq!(sum.agents[0].acted_ticks, 0, "clipping alone is not acting");
+        assert!(!sum.agents[2].reported);
+        let mut table = String::new();
+        sum.table(&mut table);
+        assert!(table.contains("could NOT certify 1 agent-ticks"), "{table}");
+        assert!(table.contains("agents 3 never arrived"), "{table}");
+        let csv = log.csv(&s);
+        assert_eq!(csv.lines().count(), 4);
+        assert!(csv
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("0.03,3,2,0.2,1,agent_2,,false,false"));
+    }
+}

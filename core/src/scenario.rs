@@ -195,8 +195,13 @@ impl Default for ControllerFile {
     }
 }
 
+/// kappa when the file does not set it: 2, chosen by the campaign (README, "Choices the paper
+/// leaves open": with the safety layer, 59% of 500 generated scenarios converge at kappa 2
+/// against 40% at 1 and fewer at 3).
+pub const DEFAULT_KAPPA: f64 = 2.0;
+
 fn default_kappa() -> f64 {
-    1.0
+    DEFAULT_KAPPA
 }
 
 /// The control law the agents run.

@@ -83,9 +83,14 @@ impl Agents {
     /// that [`World::step`] does not evaluate the potentials a second time.
     pub fn controls(&mut self, w: &World) -> Vec<Vector6<f64>> {
         let s = w.scenario();
+        if self.limits.len() != s.agents.len() {
+            // Agents of another scenario: start over with this one's.
+            let delay = self.term_delay;
+            *self = Agents::new(s).with_term_delay(delay);
+        }
         // Ids strictly increasing (always, for a validated scenario): index = rank of the id, and
         // the sensing model's sort and dedup by id are the identity on ascending indices.
-        if !s.agents.windows(2).all(|p| p[0].id < p[1].id) || self.limits.len() != s.agents.len() {
+        if !s.agents.windows(2).all(|p| p[0].id < p[1].id) {
             let reference = self.controls_reference(w);
             return reference.into_iter().map(|o| o.u).collect();
         }

@@ -498,6 +498,13 @@ impl Summary {
         if let Some(safety) = &self.safety {
             safety.table(&mut o);
         }
+        for a in self.agents.iter().filter(|a| a.actuator_clipped_ticks > 0) {
+            let _ = writeln!(
+                o,
+                "  !! the world clipped agent {}'s wrench to its actuator bounds on {} ticks (its controller commanded more than the body can give)",
+                a.id, a.actuator_clipped_ticks
+            );
+        }
         if let Some(f) = self.faults.as_ref().filter(|f| !f.is_clean()) {
             f.table(&mut o);
         }

@@ -83,7 +83,7 @@ fn cases() -> Vec<Case> {
         case(
             "unknown key inside an agent",
             &[("[-1.0, 4.0, 4.0]}", "[-1.0, 4.0, 4.0], colour: red}")],
-            Parse("case.yaml: agents[1]: unknown field `colour`, expected one of `id`, `position`, `orientation`, `radius`, `sensing_radius`, `mass`, `inertia`, `k` at line 10 column 41"),
+            Parse("case.yaml: agents[1]: unknown field `colour`, expected one of `id`, `position`, `orientation`, `radius`, `sensing_radius`, `mass`, `inertia`, `k`, `max_force`, `max_torque` at line 10 column 41"),
         ),
         case(
             "missing required key (workspace)",
@@ -273,6 +273,41 @@ fn cases() -> Vec<Case> {
             "negative gravity",
             &[("physics_step: 0.001}", "physics_step: 0.001, gravity: -9.81}")],
             Line("error: simulation.gravity: gravity = -9.81 m/s^2 must be >= 0 (it acts along -z; 9.81 on Earth)", 1),
+        ),
+        case(
+            "max_force below the weight (default mass 20 kg)",
+            &[("{radius: 0.25, sensing_radius: 5.0}", "{radius: 0.25, sensing_radius: 5.0, max_force: 150}")],
+            Line("error: agent_defaults.max_force: max_force = 150 N of agent 1 does not exceed its weight m g = 196.2 N: the body could not hover, let alone brake; give more than 196.2 N", 4),
+        ),
+        case(
+            "max_force below the weight on one agent",
+            &[(AGENT_4, "{id: 4, position: [-4.0, 3.0, 6.0], mass: 30, max_force: 200,")],
+            Line("error: agents[3].max_force: max_force = 200 N of agent 4 does not exceed its weight m g = 294.3 N: the body could not hover, let alone brake; give more than 294.3 N", 1),
+        ),
+        case(
+            "non-positive max_torque",
+            &[(AGENT_4, "{id: 4, position: [-4.0, 3.0, 6.0], max_torque: 0,")],
+            Line("error: agents[3].max_torque: max_torque [N m] = 0 must be a positive finite number", 1),
+        ),
+        case(
+            "unknown control law",
+            &[("simulation: {", "controller: {law: fast}\nsimulation: {")],
+            Parse("case.yaml: controller.law: unknown variant `fast`, expected `safe` or `paper` at line 18 column 19"),
+        ),
+        case(
+            "safety decay outside (0, 1)",
+            &[("simulation: {", "controller: {safety: {decay: 1.0}}\nsimulation: {")],
+            Line("error: controller.safety.decay: decay = 1 must lie in (0, 1): the share of a safety margin one control period may use up (0.5 by default)", 1),
+        ),
+        case(
+            "negative safety delay",
+            &[("simulation: {", "controller: {safety: {delay: -0.01}}\nsimulation: {")],
+            Line("error: controller.safety.delay: delay = -0.01 s must be a finite number >= 0 (0 in lockstep)", 1),
+        ),
+        case(
+            "unknown key in the safety block",
+            &[("simulation: {", "controller: {safety: {gamma: 0.5}}\nsimulation: {")],
+            Parse("case.yaml: controller.safety: unknown field `gamma`, expected one of `decay`, `braking`, `angular_braking`, `delay` at line 18 column 23"),
         ),
     ]
 }

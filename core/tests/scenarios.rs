@@ -1,6 +1,7 @@
 //! The shipped scenarios, run in-process: every one holds all six specs and converges, the
 //! crossing really crosses and needs its barriers, the printed paper example stalls.
 
+use formation_core::scenario::Law;
 use formation_core::summary::{RunMeta, Summary};
 use formation_core::{sim, validate, Scenario, World};
 
@@ -15,18 +16,29 @@ fn load(name: &str) -> Scenario {
 }
 
 fn run(s: &Scenario) -> (World, Summary) {
-    let w = sim::run(s, |_| {});
-    let summary = w.summary(RunMeta {
+    let (w, log) = sim::run_with(s, sim::Agents::new(s), |_| {});
+    let mut summary = w.summary(RunMeta {
         mode: "in_process".into(),
         clock: "lockstep".into(),
         wall_s: 0.0,
         processes: 1,
     });
+    summary.safety = Some(log.summary(s));
     (w, summary)
 }
 
+/// The scenario under the printed law (no safety layer).
+fn as_printed(mut s: Scenario) -> Scenario {
+    s.law = Law::Paper;
+    s
+}
+
 fn assert_all_held(name: &str) -> (World, Summary) {
-    let (w, sum) = run(&load(name));
+    assert_held(name, &load(name))
+}
+
+fn assert_held(name: &str, s: &Scenario) -> (World, Summary) {
+    let (w, sum) = run(s);
     assert!(sum.all_specs_held, "{name}:\n{}", sum.table());
     assert!(
         sum.convergence.converged,
@@ -53,22 +65,63 @@ fn assert_all_held(name: &str) -> (World, Summary) {
     (w, sum)
 }
 
-#[test]
-fn paper_holds_all_specs_and_converges_below_1e_3() {
-    let (w, sum) = assert_all_held("paper");
-    assert_eq!(w.tick(), 3000);
-    assert_eq!(sum.t_final, 30.0);
-    // the same numbers the reference implementation reports, to within its rounding
-    let slowest = sum
-        .edges
+fn slowest_settling(sum: &Summary) -> f64 {
+    sum.edges
         .iter()
         .filter_map(|e| e.settling_time)
-        .fold(0.0, f64::max);
+        .fold(0.0, f64::max)
+}
+
+/// The paper's law as printed on the paper's scenario: the numbers of the independent
+/// reference implementation (README, "Choices the paper leaves open"): slowest edge below
+/// 1e-3 at 9.84 s (reference 9.6 s), closest approach to an obstacle 0.414 m (0.41).
+#[test]
+fn paper_as_printed_law_holds_all_specs_and_matches_the_reference() {
+    let (w, sum) = assert_held("paper (law paper)", &as_printed(load("paper")));
+    assert_eq!(w.tick(), 3000);
+    assert_eq!(sum.t_final, 30.0);
+    let slowest = slowest_settling(&sum);
     assert!(
-        slowest > 8.0 && slowest < 12.0,
+        (slowest - 9.84).abs() < 0.005,
         "slowest edge settles at {slowest} s"
     );
-    assert!(sum.specs.obstacle_collision.min_margin.unwrap() > 0.3);
+    let obstacle = sum.specs.obstacle_collision.min_margin.unwrap();
+    assert!(
+        (obstacle - 0.4142).abs() < 1e-3,
+        "obstacle margin {obstacle}"
+    );
+    let agents = sum.specs.agent_collision.min_margin.unwrap();
+    assert!((agents - 0.873).abs() < 1e-3, "agent margin {agents}");
+    let safety = sum.safety.as_ref().unwrap();
+    assert_eq!((safety.law.as_str(), safety.acted_ticks), ("paper", 0));
+}
+
+/// The default law (the safety layer on) on the paper's scenario: every spec held; the layer
+/// acts only in the first second, where the printed law commands up to 8.5e3 N, and the
+/// formation settles sooner.
+#[test]
+fn paper_with_the_safety_layer_holds_all_specs_and_acts_only_at_the_start() {
+    let (_, sum) = assert_all_held("paper");
+    let safety = sum.safety.as_ref().unwrap();
+    assert_eq!(safety.law, "safe");
+    assert!(
+        safety.acted_ticks > 0 && safety.uncertified_ticks == 0,
+        "{safety:?}"
+    );
+    for a in &safety.agents {
+        assert_eq!(a.first_acted_t, Some(0.0), "agent {}", a.id);
+    }
+    let slowest = slowest_settling(&sum);
+    assert!(
+        slowest > 7.0 && slowest < 8.5,
+        "slowest edge settles at {slowest} s"
+    );
+    let peak = sum
+        .agents
+        .iter()
+        .map(|a| a.max_control_norm)
+        .fold(0.0, f64::max);
+    assert!(peak < 6.0e3, "peak |u| {peak} N (the printed law: 8.5e3)");
 }
 
 #[test]
@@ -100,7 +153,8 @@ fn crossing_agents_exchange_sides_and_need_the_barrier() {
         "3 and 4 swapped along y"
     );
 
-    let mut ablated = s.clone();
+    // Under the printed law, without the inter-agent barriers they collide.
+    let mut ablated = as_printed(s.clone());
     ablated.barriers.agent = false;
     let (_, sum) = run(&ablated);
     assert!(
@@ -109,6 +163,16 @@ fn crossing_agents_exchange_sides_and_need_the_barrier() {
     );
     assert!(sum.specs.agent_collision.min_margin.unwrap() < 0.0);
     assert!(sum.violations.iter().any(|v| v.spec == "agent_collision"));
+    // With the safety layer they do not, barriers or not: the layer alone keeps them apart.
+    let mut ablated = s.clone();
+    ablated.barriers.agent = false;
+    let (_, sum) = run(&ablated);
+    assert!(sum.specs.agent_collision.held, "{}", sum.table());
+    let safety = sum.safety.as_ref().unwrap();
+    assert!(safety
+        .agents
+        .iter()
+        .any(|a| a.bindings.keys().any(|k| k.starts_with("agent_"))));
 }
 
 /// The example as printed is infeasible: gamma stalls on agents 2-4 and the run says so.

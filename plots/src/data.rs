@@ -157,6 +157,86 @@ impl SummaryInfo {
     }
 }
 
+/// One row of `safety.csv`: a tick where an agent's safety layer acted or a bound clipped its
+/// wrench.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyRow {
+    pub t: f64,
+    pub agent: AgentId,
+    pub lambda_force: f64,
+    pub lambda_torque: f64,
+    pub certified: bool,
+    pub saturated: bool,
+}
+
+/// Reads the text of `safety.csv` (the columns `formation_core::safety_log::SafetyLog::csv`
+/// writes); the error names the line.
+pub fn parse_safety_csv(text: &str) -> Result<Vec<SafetyRow>, String> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or("the file is empty (no header line)")?;
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let col = |n: &str| {
+        names
+            .iter()
+            .position(|x| *x == n)
+            .ok_or_else(|| format!("no column `{n}` in the header"))
+    };
+    let (t, agent, lf, lt, cert, sat) = (
+        col("t")?,
+        col("agent")?,
+        col("lambda_force")?,
+        col("lambda_torque")?,
+        col("certified")?,
+        col("saturated")?,
+    );
+    let mut rows = Vec::new();
+    for (k, line) in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != names.len() {
+            return Err(format!(
+                "line {}: {} fields, the header has {}",
+                k + 1,
+                f.len(),
+                names.len()
+            ));
+        }
+        let num = |c: usize| {
+            f[c].trim().parse::<f64>().map_err(|_| {
+                format!(
+                    "line {}, column `{}`: {:?} is not a number",
+                    k + 1,
+                    names[c],
+                    f[c]
+                )
+            })
+        };
+        let flag = |c: usize| match f[c].trim() {
+            "true" => Ok(true),
+            "false" => Ok(false),
+            v => Err(format!(
+                "line {}, column `{}`: {v:?} is not true or false",
+                k + 1,
+                names[c]
+            )),
+        };
+        rows.push(SafetyRow {
+            t: num(t)?,
+            agent: f[agent]
+                .trim()
+                .parse()
+                .map_err(|_| format!("line {}: agent {:?} is not an id", k + 1, f[agent]))?,
+            lambda_force: num(lf)?,
+            lambda_torque: num(lt)?,
+            certified: flag(cert)?,
+            saturated: flag(sat)?,
+        });
+    }
+    Ok(rows)
+}
+
 /// A finished run: everything the figures draw.
 #[derive(Debug, Clone)]
 pub struct Run {
@@ -168,6 +248,8 @@ pub struct Run {
     /// One entry per [`MarginKind::ALL`], same order.
     pub margins: Vec<MarginSeries>,
     pub summary: SummaryInfo,
+    /// `safety.csv`, when the run folder has one (runs before the safety layer do not).
+    pub safety: Option<Vec<SafetyRow>>,
 }
 
 impl Run {
@@ -204,10 +286,17 @@ impl Run {
         if let Some(error) = io_error {
             return Err(PlotError::Read { path: cpath, error });
         }
-        run.map_err(|message| PlotError::Csv {
+        let mut run = run.map_err(|message| PlotError::Csv {
             path: cpath,
             message,
-        })
+        })?;
+        let safety = dir.join("safety.csv");
+        if safety.is_file() {
+            let (path, text) = read("safety.csv")?;
+            run.safety =
+                Some(parse_safety_csv(&text).map_err(|message| PlotError::Csv { path, message })?);
+        }
+        Ok(run)
     }
 
     /// Builds a run from a resolved scenario and the text of `trajectory.csv`.
@@ -333,6 +422,7 @@ impl Run {
             agents,
             margins,
             summary,
+            safety: None,
         })
     }
 

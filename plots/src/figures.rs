@@ -35,16 +35,19 @@ pub enum Figure {
     Trajectories,
     /// The six spec margins over time.
     Margins,
+    /// When and how much the safety layer changed each agent's wrench (`safety.csv`).
+    SafetyLayer,
 }
 
 impl Figure {
-    pub const ALL: [Figure; 6] = [
+    pub const ALL: [Figure; 7] = [
         Figure::InitialWorkspace,
         Figure::Inputs,
         Figure::Gamma,
         Figure::Beta,
         Figure::Trajectories,
         Figure::Margins,
+        Figure::SafetyLayer,
     ];
 
     /// File name without extension.
@@ -56,6 +59,7 @@ impl Figure {
             Figure::Beta => "fig5_beta",
             Figure::Trajectories => "fig6_trajectories",
             Figure::Margins => "margins",
+            Figure::SafetyLayer => "safety_layer",
         }
     }
 
@@ -65,6 +69,7 @@ impl Figure {
             Figure::InitialWorkspace | Figure::Trajectories => (1400, 1250),
             Figure::Inputs | Figure::Margins => (1500, 950),
             Figure::Gamma | Figure::Beta => (1200, 720),
+            Figure::SafetyLayer => (1400, 900),
         }
     }
 }
@@ -415,6 +420,72 @@ fn margins<DB: DrawingBackend>(
 
 const FORMATION: RGBColor = RGBColor(0, 110, 200);
 
+/// When and how much the safety layer changed each agent's wrench: per tick it acted, the share
+/// of the nominal force (top) and torque (bottom) it replaced by braking, `1 - lambda`; ticks
+/// it could not certify (it braked) in red.
+fn safety_layer<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    run: &Run,
+) -> DrawResult<Vec<Panel>, DB> {
+    let rows = run.safety.as_deref().unwrap_or(&[]);
+    let acted =
+        |r: &&crate::data::SafetyRow| r.lambda_force < 1.0 || r.lambda_torque < 1.0 || !r.certified;
+    let count = |id: u32| rows.iter().filter(acted).filter(|r| r.agent == id).count();
+    let mut legend = style::agent_legend(
+        &ids(run),
+        |k| Some(format!("{} ticks", count(run.agents[k].id))),
+        false,
+    );
+    legend.push(LegendItem::new(
+        Swatch::Dashed(style::VIOLATION),
+        "not certified: braked",
+    ));
+    let total = rows.iter().filter(acted).count();
+    let what = match &run.safety {
+        None => "no safety.csv in this run folder".to_string(),
+        Some(_) if total == 0 => "the layer never changed a wrench".to_string(),
+        Some(_) => format!("the layer changed the wrench on {total} agent-ticks"),
+    };
+    let body = style::header(
+        root,
+        "Safety layer: share of the nominal wrench replaced by braking, 1 − λ",
+        &format!("{} · {what}", run.subtitle()),
+        &legend,
+    )?;
+    let mut panels = Vec::new();
+    type Share = fn(&crate::data::SafetyRow) -> f64;
+    let parts: [(&str, Share); 2] = [
+        ("force", |r| 1.0 - r.lambda_force),
+        ("torque", |r| 1.0 - r.lambda_torque),
+    ];
+    for (area, (name, share)) in body.split_evenly((2, 1)).iter().zip(parts) {
+        let spec = ChartSpec {
+            name: format!("safety/{name}"),
+            title: format!("{name}: 1 − λ_{name} (0: the nominal kept, 1: full braking)"),
+            y_desc: format!("1 − λ_{name}"),
+            x: t_range(run),
+            y: (-0.05, 1.05),
+            y_scale: YScale::Linear,
+        };
+        let (mut c, panel) = chart(area, &spec)?;
+        for (k, a) in run.agents.iter().enumerate() {
+            let color = agent_color(k);
+            c.draw_series(
+                rows.iter()
+                    .filter(|r| r.agent == a.id && r.certified && share(r) > 0.0)
+                    .map(|r| Circle::new((r.t, share(r)), 3, color.filled())),
+            )?;
+        }
+        c.draw_series(
+            rows.iter()
+                .filter(|r| !r.certified)
+                .map(|r| Cross::new((r.t, 1.0), 6, style::VIOLATION.stroke_width(2))),
+        )?;
+        panels.push(panel);
+    }
+    Ok(panels)
+}
+
 /// One panel of the margins figure: title, a line of notes from the CSV and one from
 /// summary.json, then the chart.
 fn margin_panel<DB: DrawingBackend>(
@@ -588,6 +659,7 @@ pub(crate) fn draw<DB: DrawingBackend>(
         Figure::Beta => beta(root, run),
         Figure::Inputs => inputs(root, run),
         Figure::Margins => margins(root, run),
+        Figure::SafetyLayer => safety_layer(root, run),
         Figure::InitialWorkspace => crate::scene::initial_workspace(root, run).map(|()| Vec::new()),
         Figure::Trajectories => crate::scene::trajectories(root, run).map(|()| Vec::new()),
     }

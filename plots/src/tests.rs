@@ -479,3 +479,70 @@ fn agent_colours_are_distinct_and_stable() {
     }
     assert_eq!(crate::style::agent_color(3), crate::style::agent_color(3));
 }
+
+/// `safety.csv` as the core writes it reads back row for row; the figure draws one dot per
+/// acting tick where its `1 - lambda` says; a bad file is an error naming it; a run folder
+/// without one still renders (runs from before the layer).
+#[test]
+fn the_safety_figure_reads_safety_csv() {
+    use formation_core::safety::Constraint;
+    use formation_core::safety_log::{Record, SafetyLog};
+    let s = Synth {
+        agents: 3,
+        obstacles: true,
+        rows: 60,
+        holes: false,
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    write_run(tmp.path(), &s);
+    let scenario = synth_run(&s).scenario;
+    let mut log = SafetyLog::default();
+    for k in 0..10u64 {
+        log.push(Record {
+            tick: k,
+            id: 2,
+            lambda_force: 0.1 * k as f64,
+            lambda_torque: 1.0,
+            force_binding: Some(Constraint::Obstacle(1)),
+            torque_binding: None,
+            certified: k != 4,
+            saturated: false,
+        });
+    }
+    std::fs::write(tmp.path().join("safety.csv"), log.csv(&scenario)).unwrap();
+    let run = Run::load(tmp.path()).unwrap();
+    let rows = run.safety.as_ref().unwrap();
+    assert_eq!(rows.len(), 10);
+    assert_eq!(
+        (rows[3].agent, rows[3].lambda_force, rows[4].certified),
+        (2, 0.30000000000000004, false)
+    );
+    let (svg, panels) = render_svg_string(Figure::SafetyLayer, &run).unwrap();
+    assert_eq!(panels.len(), 2);
+    // Agent 2 is the second colour; its dots sit at (t_k, 1 - lambda_k) on the force panel.
+    let color = hex(crate::style::agent_color(1));
+    let dots: Vec<(f64, f64)> = svg
+        .split("<circle")
+        .skip(1)
+        .filter(|c| c.contains(&color))
+        .map(|c| {
+            let num = |k: &str| {
+                let i = c.find(&format!("{k}=\"")).unwrap() + k.len() + 2;
+                c[i..].split('"').next().unwrap().parse::<f64>().unwrap()
+            };
+            panels[0].from_pixel(num("cx"), num("cy"))
+        })
+        .collect();
+    // Ticks 0-9 but 4 (uncertified, drawn as a cross) and 9 ... all have 1 - lambda > 0.
+    assert_eq!(dots.len(), 9, "{dots:?}");
+    for (t, y) in dots {
+        let k = (t / 0.01).round();
+        assert!((y - (1.0 - 0.1 * k)).abs() < 0.02, "tick {k}: {y}");
+    }
+    // Bad file, missing file.
+    std::fs::write(tmp.path().join("safety.csv"), "t,tick,agent\n0,0,x\n").unwrap();
+    let e = render_run(tmp.path()).unwrap_err();
+    assert!(e.to_string().contains("safety.csv"), "{e}");
+    std::fs::remove_file(tmp.path().join("safety.csv")).unwrap();
+    assert_eq!(render_run(tmp.path()).unwrap().len(), 2 * Figure::ALL.len());
+}

@@ -426,6 +426,21 @@ pub fn declare_common_params(
         Value::Double(s.gravity),
         "Gravity [m/s^2] (simulation.gravity)",
     ));
+    store.declare(Param::scenario(
+        "law",
+        Value::String(s.law.as_str().into()),
+        "Control law: safe (Theorem 1 with the safety layer) or paper (as printed) (controller.law)",
+    ));
+    store.declare(Param::scenario(
+        "safety_decay",
+        Value::Double(s.safety.decay),
+        "Safety layer: share of a margin one period may use up (controller.safety.decay)",
+    ));
+    store.declare(Param::scenario(
+        "safety_delay",
+        Value::Double(s.safety.delay),
+        "Safety layer: latency bound [s] (controller.safety.delay)",
+    ));
 }
 
 /// A timeout parameter [s] seeded from its flag.

@@ -92,16 +92,17 @@ PARAM_SERVICES = {
 }
 WORLD_PARAMS = {
     "agents", "clock", "control_period", "control_rate", "diagnostics_rate", "domain_id",
-    "gravity", "kappa", "markers_rate", "max_rate", "max_u_age", "max_wrench", "physics_step",
-    "scenario",
+    "gravity", "kappa", "law", "markers_rate", "max_rate", "max_u_age", "max_wrench",
+    "physics_step", "safety_decay", "safety_delay", "scenario",
     "scenario_name", "start_delay", "startup_timeout", "t_final", "tf_rate", "tick_timeout",
     "tolerance",
     "use_sim_time", "workspace_radius",
 }
 AGENT_PARAMS = {
     "clock", "control_period", "control_rate", "domain_id", "gravity", "id", "inertia", "k",
-    "kappa", "mass", "max_terms_age", "neighbors", "radius", "scenario", "scenario_name",
-    "sensing_radius", "startup_timeout", "tick_timeout", "use_sim_time",
+    "kappa", "law", "mass", "max_terms_age", "neighbors", "radius", "safety_decay",
+    "safety_delay", "scenario", "scenario_name", "sensing_radius", "startup_timeout",
+    "tick_timeout", "use_sim_time",
 }
 PT_BOOL, PT_INTEGER, PT_DOUBLE, PT_STRING = 1, 2, 3, 4
 PT_INTEGER_ARRAY, PT_DOUBLE_ARRAY = 7, 8

@@ -197,12 +197,18 @@ pub fn simulate(scenario: &Path, name: &str, codes: &[i32]) -> PathBuf {
     out
 }
 
-/// Whether two run folders hold the same `trajectory.csv`, byte for byte; the error names the
-/// first row that differs.
+/// Whether two run folders hold the same `trajectory.csv` and `safety.csv`, byte for byte; the
+/// error names the file and the first row that differs.
 pub fn same_trajectory(a: &Path, b: &Path) -> Result<(), String> {
+    same_file(a, b, "trajectory.csv")?;
+    // What the safety layer did at every tick is part of the run too.
+    same_file(a, b, "safety.csv")
+}
+
+/// `name` in run folders `a` and `b` is byte-identical; else the first row that differs.
+pub fn same_file(a: &Path, b: &Path, name: &str) -> Result<(), String> {
     let read = |d: &Path| {
-        std::fs::read_to_string(d.join("trajectory.csv"))
-            .map_err(|e| format!("{}: {e}", d.display()))
+        std::fs::read_to_string(d.join(name)).map_err(|e| format!("{}/{name}: {e}", d.display()))
     };
     let (x, y) = (read(a)?, read(b)?);
     if x == y {
@@ -217,7 +223,7 @@ pub fn same_trajectory(a: &Path, b: &Path) -> Result<(), String> {
             .to_string()
     };
     Err(format!(
-        "trajectory.csv of {} and {} differ: {} vs {} rows, first different row {row:?}:\n  {}\n  {}",
+        "{name} of {} and {} differ: {} vs {} rows, first different row {row:?}:\n  {}\n  {}",
         a.display(),
         b.display(),
         lx.len(),

@@ -126,6 +126,48 @@ fn lockstep_heterogeneous_converges_and_reproduces_the_simulator() {
     assert_same_trajectory(&out, &sim);
 }
 
+/// A scenario nobody tuned (`formation generate --seed 1`: five agents swap sides past two
+/// obstacles; under the printed law they leave the workspace and break edges within 2 ms):
+/// distributed with the safety layer it holds every spec and converges, the layer acts on
+/// about a thousand agent-ticks, and the run is bit-identical to `formation simulate`,
+/// `safety.csv` included.
+#[test]
+fn lockstep_generated_scenario_with_the_safety_layer_reproduces_the_simulator() {
+    let dir = scratch("generated-seed1");
+    let file = dir.join("gen1.yaml");
+    let o = run_bounded(
+        std::process::Command::new(bin("formation"))
+            .args(["generate", "--seed", "1", "--t-final", "10", "--out"])
+            .arg(&file),
+        Duration::from_secs(30),
+        "formation generate",
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let sim = {
+        let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+        formation_tests::simulate(&file, "gen1", &[0])
+    };
+    let out = scratch("launch-gen1");
+    {
+        let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+        let o = launch(&file, &out, &["--quiet"], Duration::from_secs(120));
+        assert!(
+            o.status.success(),
+            "formation launch gen1 failed:\n{}",
+            text(&o)
+        );
+    }
+    let s = summary(&out);
+    assert_converged(&s, 1e-3);
+    let safety = &s["safety"];
+    assert_eq!(safety["law"], "safe");
+    assert_eq!(safety["complete"], true);
+    assert_eq!(safety["uncertified_ticks"], 0);
+    assert!(safety["acted_ticks"].as_u64().unwrap() > 500, "{safety}");
+    assert_same_trajectory(&out, &sim);
+    assert_eq!(summary(&sim)["safety"], s["safety"]);
+}
+
 #[test]
 fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
     // config/approach.yaml: agents 1 and 3 start beyond each other's contact distance (1.5 d =

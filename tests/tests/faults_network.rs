@@ -20,11 +20,11 @@
 //!   `--clock realtime`, a 2 ms link for the first ~2 s, then 5% loss and 5 ms one-way delay on
 //!   every frame: every spec holds and every edge converges; the margins are printed next to
 //!   the lockstep run's (= `formation simulate`'s);
-//! * `realtime_paper_holds_every_spec_with_5pct_loss_and_5ms_delay_from_the_start` (ignored):
-//!   issue 6's target, NOT met: the same impairment from t = 0 crosses the connectivity and
-//!   workspace barriers at t ~ 0.2-0.3 s (docs/faults.md has the sweep: the realtime run is
-//!   safe only while the state -> terms -> wrench pipeline fits in one control period, about
-//!   2 ms one-way at 100 Hz, and loss during the first second is already marginal at 2%);
+//! * `realtime_paper_holds_every_spec_with_5pct_loss_and_5ms_delay_from_the_start`: issues 6
+//!   and 13's target, the same impairment from t = 0: with the safety layer every spec holds
+//!   and the run converges (under the printed law it crossed the connectivity and workspace
+//!   barriers at t ~ 0.2-0.3 s; docs/faults.md has the sweep: with the layer the realtime run
+//!   holds to 5 ms one-way and 20% loss, and breaks at 10 ms, two periods of latency);
 //! * `lockstep_over_a_lossy_wire_is_bit_identical_to_simulate`: reliable QoS repairs every
 //!   loss, so a lockstep run over a 5%-lossy wire computes exactly the in-process run (slowly:
 //!   each lost sample waits for the writer's next periodic heartbeat, ~0.5 s).
@@ -840,11 +840,11 @@ fn realtime_paper_holds_every_spec_with_5pct_loss_and_5ms_delay_after_the_transi
     );
 }
 
-/// Issue 6's target, not met: 5% loss and 5 ms delay from t = 0 break the realtime run in its
-/// first second (connectivity and workspace barriers crossed at t ~ 0.2-0.3 s in every run
-/// tried). Kept as a test for whoever changes the realtime protocol (docs/faults.md).
+/// Issue 6's and issue 13's target: 5% loss and 5 ms delay from t = 0. Under the printed law
+/// the connectivity and workspace barriers were crossed at t ~ 0.2-0.3 s in every run tried;
+/// with the safety layer (the default law) every spec holds and the run converges
+/// (docs/faults.md row 14).
 #[test]
-#[ignore = "fails: realtime mode does not survive 5% loss + 5 ms delay during the initial transient (docs/faults.md)"]
 fn realtime_paper_holds_every_spec_with_5pct_loss_and_5ms_delay_from_the_start() {
     let _cpu = cpu();
     let (s, _, _) = realtime_over_wire(

@@ -165,8 +165,9 @@ struct WorldNode {
     /// `STATS` line's `second_half_ticks` and `second_half_s`: the rate once start-up
     /// transients are over).
     second_half: Option<(u64, f64)>,
-    /// `/safety_reports`: each agent's safety-layer record, read at the end of the run.
-    safety_sub: Sub<SafetyReport>,
+    /// `/safety_reports`: each agent's safety-layer record, read at the end of the run; created
+    /// once the handshake is done (not in the start-up flood, docs/distributed.md).
+    safety_sub: Option<Sub<SafetyReport>>,
     /// Last field: dropped after every publisher and subscription above.
     sh: Shell,
 }
@@ -204,6 +205,10 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
         domain
     );
     let result = node.handshake(startup_timeout).and_then(|()| {
+        node.safety_sub = Some(
+            node.sh
+                .subscription(names::SAFETY_REPORTS, qos::control())?,
+        );
         node.hold(start_delay)?;
         let mut w = World::new(&node.s);
         let start = Instant::now();
@@ -368,7 +373,6 @@ impl WorldNode {
         let states_pub = sh.publisher(names::WORLD_STATES, qos::control())?;
         let clock_pub = sh.publisher(names::CLOCK, qos::tools())?;
         let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
-        let safety_sub = sh.subscription(names::SAFETY_REPORTS, qos::control())?;
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
         let roster = Roster::new(&ids, sh.params.f64("max_wrench"));
@@ -405,7 +409,7 @@ impl WorldNode {
             resend: nd::Resend::default(),
             states_resent: 0,
             second_half: None,
-            safety_sub,
+            safety_sub: None,
         })
     }
 
@@ -416,8 +420,8 @@ impl WorldNode {
         let n = self.ids.len();
         let mut got: Vec<Option<Vec<Record>>> = vec![None; n];
         let deadline = Instant::now() + timeout;
-        loop {
-            match self.safety_sub.take_all_from() {
+        while let Some(sub) = &self.safety_sub {
+            match sub.take_all_from() {
                 Ok(reports) => {
                     for (m, writer) in reports {
                         let Some(i) = self.s.index_of(m.id) else {
