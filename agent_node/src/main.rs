@@ -630,14 +630,14 @@ impl AgentNode {
             .controller
             .command(&self.s, params, &own, grad.as_ref(), &neighbours);
         if let Some(r) = Record::of(k, self.me, &outcome) {
-            if r.acted() && !r.certified && self.uncertified == 0 {
+            if !r.action.certified && self.uncertified == 0 {
                 warn!(
                     "{}: tick {k}: the safety layer could not certify the step ({}); braking",
                     self.name,
-                    r.force_binding.map_or("-".into(), |c| c.key())
+                    r.action.force_binding.map_or("-".into(), |c| c.key())
                 );
             }
-            if !r.certified {
+            if !r.action.certified {
                 self.uncertified += 1;
             }
             self.safety.push(r);

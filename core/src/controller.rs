@@ -12,7 +12,7 @@
 //! for a whole run.
 
 use crate::control::{self, Gradient, LastTick};
-use crate::safety::{self, Constraint, Limits, Neighbour, Outcome};
+use crate::safety::{self, Action, Constraint, Limits, Neighbour, Outcome};
 use crate::scenario::{AgentParams, Law, Scenario};
 use crate::state::AgentState;
 
@@ -54,8 +54,11 @@ impl Controller {
                 let theorem1 = control::control_from_total(s, me, own, &g.total);
                 let (u, saturated) = safety::saturate(&self.limits, &theorem1);
                 Outcome {
-                    saturated,
-                    ..Outcome::untouched(u)
+                    u,
+                    action: Action {
+                        saturated,
+                        ..Action::NONE
+                    },
                 }
             }
             (Law::Safe, None) => {

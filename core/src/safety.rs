@@ -129,9 +129,7 @@ impl Constraint {
 
 /// What the layer did to one agent's wrench at one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Outcome {
-    /// The wrench to command.
-    pub u: Vector6<f64>,
+pub struct Action {
     /// Share of the nominal force kept: 1 untouched, 0 full braking.
     pub lambda_force: f64,
     /// Share of the nominal torque kept.
@@ -147,23 +145,37 @@ pub struct Outcome {
     pub saturated: bool,
 }
 
+impl Action {
+    /// Nothing done: the nominal wrench kept as it is.
+    pub const NONE: Action = Action {
+        lambda_force: 1.0,
+        lambda_torque: 1.0,
+        force_binding: None,
+        torque_binding: None,
+        certified: true,
+        saturated: false,
+    };
+
+    /// Whether the layer changed the wrench (beyond clipping it to an actuator bound).
+    pub fn acted(&self) -> bool {
+        self.lambda_force < 1.0 || self.lambda_torque < 1.0 || !self.certified
+    }
+}
+
+/// The layer's result for one agent at one tick: the wrench to command and what was done.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    pub u: Vector6<f64>,
+    pub action: Action,
+}
+
 impl Outcome {
     /// The nominal wrench unchanged (law `paper`, or the layer found nothing to do).
     pub fn untouched(u: Vector6<f64>) -> Outcome {
         Outcome {
             u,
-            lambda_force: 1.0,
-            lambda_torque: 1.0,
-            force_binding: None,
-            torque_binding: None,
-            certified: true,
-            saturated: false,
+            action: Action::NONE,
         }
-    }
-
-    /// Whether the layer changed the wrench (beyond clipping it to an actuator bound).
-    pub fn acted(&self) -> bool {
-        self.lambda_force < 1.0 || self.lambda_torque < 1.0 || !self.certified
     }
 }
 
@@ -708,12 +720,14 @@ pub fn filter(
         filter_torque(s, me, limits, own, &torque(&u_clipped));
     Outcome {
         u: wrench(&f, &tau),
-        lambda_force,
-        lambda_torque,
-        force_binding,
-        torque_binding,
-        certified: f_ok && t_ok,
-        saturated,
+        action: Action {
+            lambda_force,
+            lambda_torque,
+            force_binding,
+            torque_binding,
+            certified: f_ok && t_ok,
+            saturated,
+        },
     }
 }
 
@@ -733,12 +747,14 @@ pub fn braking(
     };
     Outcome {
         u,
-        lambda_force: 0.0,
-        lambda_torque: 0.0,
-        force_binding: Some(why),
-        torque_binding: Some(why),
-        certified: false,
-        saturated: false,
+        action: Action {
+            lambda_force: 0.0,
+            lambda_torque: 0.0,
+            force_binding: Some(why),
+            torque_binding: Some(why),
+            certified: false,
+            saturated: false,
+        },
     }
 }
 
@@ -925,7 +941,7 @@ mod tests {
                     .map(|i| {
                         let nb = neighbours(&s, &limits, &states, i);
                         let o = filter(&s, &s.agents[i], &limits[i], &states[i], &nb, &u_nom[i]);
-                        assert!(o.certified, "agent {i} not certified from a certified state");
+                        assert!(o.action.certified, "agent {i} not certified from a certified state");
                         o.u
                     })
                     .collect();
@@ -1024,10 +1040,10 @@ mod tests {
                         Vector6::new(0.0, 0.0, s.agents[i].mass * 9.81, 0.0, 0.0, 0.0)
                     };
                     let o = filter(&s, &s.agents[i], &limits[i], &st[i], &nb, &nominal);
-                    assert!(o.certified);
-                    if i == 2 && o.acted() {
+                    assert!(o.action.certified);
+                    if i == 2 && o.action.acted() {
                         acted += 1;
-                        first.get_or_insert(o.force_binding);
+                        first.get_or_insert(o.action.force_binding);
                     }
                     o.u
                 })
@@ -1067,15 +1083,15 @@ mod tests {
             v: Vector6::new(0.0, 5.0, 0.0, 0.0, 0.0, 0.0),
         };
         let o = filter(&s, a, &limits, &own, &[], &Vector6::zeros());
-        assert!(!o.certified);
-        assert_eq!(o.lambda_force, 0.0);
-        assert_eq!(o.force_binding, Some(Constraint::Obstacle(0)));
+        assert!(!o.action.certified);
+        assert_eq!(o.action.lambda_force, 0.0);
+        assert_eq!(o.action.force_binding, Some(Constraint::Obstacle(0)));
         assert!(
             o.u[1] < 0.0 && o.u.fixed_rows::<3>(0).norm() <= limits.force_bound * (1.0 + 1e-12)
         );
         // Non-finite input: brake, uncertified, never NaN out.
         let o = filter(&s, a, &limits, &own, &[], &Vector6::repeat(f64::NAN));
-        assert!(!o.certified && o.u.iter().all(|x| x.is_finite()));
+        assert!(!o.action.certified && o.u.iter().all(|x| x.is_finite()));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! In-process the simulator fills the log as it runs; distributed, every agent keeps its own and
 //! hands it to the world at the end of the run, which merges them ([`SafetyLog::merge`]).
 
-use crate::safety::{Constraint, Outcome};
+use crate::safety::{Action, Constraint, Outcome};
 use crate::scenario::{AgentId, Law, Scenario};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -16,32 +16,19 @@ use std::fmt::Write;
 pub struct Record {
     pub tick: u64,
     pub id: AgentId,
-    pub lambda_force: f64,
-    pub lambda_torque: f64,
-    pub force_binding: Option<Constraint>,
-    pub torque_binding: Option<Constraint>,
-    pub certified: bool,
-    pub saturated: bool,
+    pub action: Action,
 }
 
 impl Record {
     /// The record of `outcome` at `tick`, if there is anything to record.
     pub fn of(tick: u64, id: AgentId, outcome: &Outcome) -> Option<Record> {
-        (outcome.acted() || outcome.saturated).then_some(Record {
-            tick,
-            id,
-            lambda_force: outcome.lambda_force,
-            lambda_torque: outcome.lambda_torque,
-            force_binding: outcome.force_binding,
-            torque_binding: outcome.torque_binding,
-            certified: outcome.certified,
-            saturated: outcome.saturated,
-        })
+        let action = outcome.action;
+        (action.acted() || action.saturated).then_some(Record { tick, id, action })
     }
 
     /// Whether the layer changed the wrench (not only clipped it to a bound).
     pub fn acted(&self) -> bool {
-        self.lambda_force < 1.0 || self.lambda_torque < 1.0 || !self.certified
+        self.action.acted()
     }
 }
 
@@ -94,21 +81,22 @@ impl SafetyLog {
             let Some(a) = s.index_of(r.id).map(|k| &mut agents[k]) else {
                 continue;
             };
-            if r.saturated {
+            let act = &r.action;
+            if act.saturated {
                 a.saturated_ticks += 1;
             }
-            if !r.acted() {
+            if !act.acted() {
                 continue;
             }
             a.acted_ticks += 1;
-            if !r.certified {
+            if !act.certified {
                 a.uncertified_ticks += 1;
             }
-            a.min_lambda_force = a.min_lambda_force.min(r.lambda_force);
-            a.min_lambda_torque = a.min_lambda_torque.min(r.lambda_torque);
+            a.min_lambda_force = a.min_lambda_force.min(act.lambda_force);
+            a.min_lambda_torque = a.min_lambda_torque.min(act.lambda_torque);
             let t = r.tick as f64 * period;
             a.first_acted_t = Some(a.first_acted_t.map_or(t, |f: f64| f.min(t)));
-            let mut bound = [r.force_binding, r.torque_binding];
+            let mut bound = [act.force_binding, act.torque_binding];
             if bound[0] == bound[1] {
                 bound[1] = None;
             }
@@ -135,18 +123,19 @@ impl SafetyLog {
         );
         let key = |c: Option<Constraint>| c.map_or(String::new(), |c| c.key());
         for r in &self.records {
+            let a = &r.action;
             let _ = writeln!(
                 out,
                 "{},{},{},{},{},{},{},{},{}",
                 r.tick as f64 * s.control_period,
                 r.tick,
                 r.id,
-                r.lambda_force,
-                r.lambda_torque,
-                key(r.force_binding),
-                key(r.torque_binding),
-                r.certified,
-                r.saturated
+                a.lambda_force,
+                a.lambda_torque,
+                key(a.force_binding),
+                key(a.torque_binding),
+                a.certified,
+                a.saturated
             );
         }
         out
@@ -280,12 +269,13 @@ mod tests {
         Record {
             tick,
             id,
-            lambda_force: lambda,
-            lambda_torque: 1.0,
-            force_binding: Some(Constraint::Agent(2)),
-            torque_binding: None,
-            certified,
-            saturated,
+            action: Action {
+                lambda_force: lambda,
+                force_binding: Some(Constraint::Agent(2)),
+                certified,
+                saturated,
+                ..Action::NONE
+            },
         }
     }
 

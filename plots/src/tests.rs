@@ -485,7 +485,7 @@ fn agent_colours_are_distinct_and_stable() {
 /// without one still renders (runs from before the layer).
 #[test]
 fn the_safety_figure_reads_safety_csv() {
-    use formation_core::safety::Constraint;
+    use formation_core::safety::{Action, Constraint};
     use formation_core::safety_log::{Record, SafetyLog};
     let s = Synth {
         agents: 3,
@@ -501,12 +501,12 @@ fn the_safety_figure_reads_safety_csv() {
         log.push(Record {
             tick: k,
             id: 2,
-            lambda_force: 0.1 * k as f64,
-            lambda_torque: 1.0,
-            force_binding: Some(Constraint::Obstacle(1)),
-            torque_binding: None,
-            certified: k != 4,
-            saturated: false,
+            action: Action {
+                lambda_force: 0.1 * k as f64,
+                force_binding: Some(Constraint::Obstacle(1)),
+                certified: k != 4,
+                ..Action::NONE
+            },
         });
     }
     std::fs::write(tmp.path().join("safety.csv"), log.csv(&scenario)).unwrap();

@@ -3,7 +3,7 @@
 
 use anyhow::{anyhow, bail, Context as _, Result};
 use formation_core::control::{GradientTerm, Observation};
-use formation_core::safety::Constraint;
+use formation_core::safety::{Action, Constraint};
 use formation_core::safety_log::Record;
 use formation_core::{validate, AgentId, AgentState, Scenario};
 use formation_msgs::formation_msgs as fm;
@@ -292,18 +292,19 @@ pub fn safety_report_msg(
         actions: records
             .iter()
             .map(|r| {
-                let (fk, fi) = code(r.force_binding);
-                let (tk, ti) = code(r.torque_binding);
+                let a = &r.action;
+                let (fk, fi) = code(a.force_binding);
+                let (tk, ti) = code(a.torque_binding);
                 fm::SafetyAction {
                     tick: r.tick,
-                    lambda_force: r.lambda_force,
-                    lambda_torque: r.lambda_torque,
+                    lambda_force: a.lambda_force,
+                    lambda_torque: a.lambda_torque,
                     force_limit: fk,
                     force_limit_index: fi,
                     torque_limit: tk,
                     torque_limit_index: ti,
-                    certified: r.certified,
-                    saturated: r.saturated,
+                    certified: a.certified,
+                    saturated: a.saturated,
                 }
             })
             .collect(),
@@ -333,12 +334,14 @@ pub fn safety_records(m: &fm::SafetyReport) -> Result<Vec<Record>, String> {
             Ok(Record {
                 tick: a.tick,
                 id: m.id,
-                lambda_force: a.lambda_force,
-                lambda_torque: a.lambda_torque,
-                force_binding: limit(a.force_limit, a.force_limit_index, a.tick)?,
-                torque_binding: limit(a.torque_limit, a.torque_limit_index, a.tick)?,
-                certified: a.certified,
-                saturated: a.saturated,
+                action: Action {
+                    lambda_force: a.lambda_force,
+                    lambda_torque: a.lambda_torque,
+                    force_binding: limit(a.force_limit, a.force_limit_index, a.tick)?,
+                    torque_binding: limit(a.torque_limit, a.torque_limit_index, a.tick)?,
+                    certified: a.certified,
+                    saturated: a.saturated,
+                },
             })
         })
         .collect()
@@ -547,12 +550,14 @@ mod tests {
             .map(|(k, c)| Record {
                 tick: k as u64,
                 id: 4,
-                lambda_force: 0.25,
-                lambda_torque: 1.0,
-                force_binding: *c,
-                torque_binding: all[(k + 1) % all.len()],
-                certified: k != 3,
-                saturated: k == 5,
+                action: Action {
+                    lambda_force: 0.25,
+                    lambda_torque: 1.0,
+                    force_binding: *c,
+                    torque_binding: all[(k + 1) % all.len()],
+                    certified: k != 3,
+                    saturated: k == 5,
+                },
             })
             .collect();
         let clock = TickClock::new(0.01).unwrap();

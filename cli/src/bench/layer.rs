@@ -89,7 +89,7 @@ pub fn measure(budget_s: f64) -> LayerBench {
     let ram = hover + Vector6::new(3e4, 2e4, 0.0, 0.0, 0.0, 0.0);
     let call = |u: &Vector6<f64>| {
         let o = safety::filter(&s, me, &limits[centre], &states[centre], &neighbours, u);
-        o.lambda_force
+        o.action.lambda_force
     };
     debug_assert!(call(&gentle) == 1.0 && call(&ram) < 1.0);
     let pass_us = time_per_call(budget_s, || call(&gentle));
