@@ -163,10 +163,10 @@ EOF
 
 # /world (world_node/src/main.rs, viz.rs, record/src/node.rs for --record): publishes every
 # state (/world/states, and /agent_<id>/state for tools) and odometry, /clock, /world/status,
-# /tf, /world/markers, /diagnostics; reads every agent's wrench and status, and (recording)
-# gradient terms and its own tool topics.
+# /tf, /world/markers, /diagnostics; reads every agent's wrench and status, the agents' safety
+# reports, and (recording) gradient terms and its own tool topics.
 pub="${common_pub[*]} rt/world/states rt/clock rt/world/status rt/tf rt/world/markers rt/diagnostics"
-sub="${common_sub[*]} rt/tf rt/world/markers rt/diagnostics"
+sub="${common_sub[*]} rt/tf rt/world/markers rt/diagnostics rt/safety_reports"
 for id in $ids; do
   pub+=" rt/agent_$id/state rt/agent_$id/odom"
   sub+=" rt/agent_$id/wrench rt/agent_$id/status rt/agent_$id/gradient_terms"
@@ -175,12 +175,14 @@ pub+=" $(services rr/world Reply | tr '\n' ' ')"
 sub+=" $(services rq/world Request | tr '\n' ' ')"
 enclave world "$pub" "$sub"
 
-# /agent_<id> (agent_node/src/main.rs): publishes its own gradient_terms, wrench and status, and
-# its term for each other agent t on t's inbox /agent_<t>/incoming_terms; reads /world/states,
-# /world/status and its own inbox /agent_<id>/incoming_terms. Nothing else: another agent's
-# wrench, status or gradient_terms, any state, /clock and every world topic stay closed to it.
+# /agent_<id> (agent_node/src/main.rs): publishes its own gradient_terms, wrench and status, its
+# term for each other agent t on t's inbox /agent_<t>/incoming_terms, and its safety report on
+# the shared /safety_reports (the world takes each agent's report only from that agent's
+# controller process); reads /world/states, /world/status and its own inbox
+# /agent_<id>/incoming_terms. Nothing else: another agent's wrench, status or gradient_terms, any
+# state, /clock and every world topic stay closed to it.
 for id in $ids; do
-  pub="${common_pub[*]} rt/agent_$id/gradient_terms rt/agent_$id/wrench rt/agent_$id/status"
+  pub="${common_pub[*]} rt/agent_$id/gradient_terms rt/agent_$id/wrench rt/agent_$id/status rt/safety_reports"
   sub="${common_sub[*]} rt/world/states rt/world/status rt/agent_$id/incoming_terms"
   for j in $ids; do
     [ "$j" = "$id" ] || pub+=" rt/agent_$j/incoming_terms"

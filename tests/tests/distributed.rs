@@ -9,6 +9,9 @@
 //! * agents that meet only during the run open their lines (writers on each other's
 //!   `incoming_terms`) then, and the run is still bit-identical to the simulator;
 //! * the paper's scenario in realtime at 100 Hz converges;
+//! * a generated scenario on which the safety layer acts a thousand times is bit-identical to
+//!   the simulator, `safety.csv` included; two generated scenarios hold every safety spec in
+//!   realtime;
 //! * a node whose DDS port another socket holds opens another participant, and the run is
 //!   still exact.
 
@@ -220,6 +223,55 @@ fn realtime_paper_at_100_hz_converges() {
         (29.5..40.0).contains(&wall),
         "wall time {wall} s for 30 s of realtime"
     );
+}
+
+/// Scenarios nobody tuned (`formation generate --seed 0` and `--seed 1`, 5 s each) distributed
+/// in realtime at 100 Hz: every safety spec holds, and the agents' safety reports all arrive.
+/// (By hand, seeds 0-9 for 30 s: docs/safety.md, "Measured, not proven".)
+#[test]
+fn realtime_generated_scenarios_hold_every_safety_spec() {
+    for seed in ["0", "1"] {
+        let dir = scratch(&format!("generated-realtime-{seed}"));
+        let file = dir.join("gen.yaml");
+        let o = run_bounded(
+            std::process::Command::new(bin("formation"))
+                .args(["generate", "--seed", seed, "--t-final", "5", "--out"])
+                .arg(&file),
+            Duration::from_secs(30),
+            "formation generate",
+        );
+        assert!(o.status.success(), "{}", text(&o));
+        let out = scratch(&format!("launch-generated-realtime-{seed}"));
+        let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+        let o = launch(
+            &file,
+            &out,
+            &["--clock", "realtime", "--quiet"],
+            Duration::from_secs(120),
+        );
+        // Exit 1 is a formation that has not settled in 5 s; the safety specs are what counts.
+        assert!(
+            matches!(o.status.code(), Some(0 | 1)),
+            "realtime launch of seed {seed} failed:\n{}",
+            text(&o)
+        );
+        let s = summary(&out);
+        assert_eq!(s["clock"], "realtime");
+        for spec in [
+            "agent_collision",
+            "obstacle_collision",
+            "workspace_boundary",
+            "connectivity",
+            "singularity",
+        ] {
+            assert_eq!(s["specs"][spec]["held"], true, "seed {seed} {spec}: {}", s["specs"]);
+        }
+        assert_eq!(s["safety"]["complete"], true, "seed {seed}: {}", s["safety"]);
+        eprintln!(
+            "realtime, generated seed {seed}: the layer acted on {} agent-ticks, {} uncertified",
+            s["safety"]["acted_ticks"], s["safety"]["uncertified_ticks"]
+        );
+    }
 }
 
 #[test]
