@@ -79,6 +79,7 @@ EXPECTED_TYPES = {
     "/tf": "tf2_msgs/msg/TFMessage",
     "/world/markers": "visualization_msgs/msg/MarkerArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/safety_reports": "formation_msgs/msg/SafetyReport",
     "/rosout": "rcl_interfaces/msg/Log",
     "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }

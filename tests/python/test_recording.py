@@ -113,7 +113,10 @@ def run(cmd, timeout):
 
 
 # --------------------------------------------------------------------------------------------
-# fixtures: one in-process and one distributed run of the paper scenario
+# fixtures: one in-process and one distributed run of the paper scenario, under the printed law
+# (`--law paper`): the checks rebuild every u_i from the recorded terms with Theorem 1 as printed,
+# which is the commanded wrench only without the safety layer (whose work safety.csv records and
+# tests/tests/distributed.rs compares byte for byte).
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +125,8 @@ def simulated(tmp_path_factory):
         pytest.fail(f"{BIN} is missing: cargo build --release first (tests/run.sh does)")
     out = tmp_path_factory.mktemp("simulate")
     rec = out / "run.mcap"
-    run([BIN, "simulate", SCENARIO, "--out", out, "--record", rec, "--quiet"], timeout=300)
+    run([BIN, "simulate", SCENARIO, "--law", "paper", "--out", out, "--record", rec, "--quiet"],
+        timeout=300)
     return out, Recording(rec)
 
 
@@ -138,7 +142,8 @@ def launched(tmp_path_factory):
         pytest.skip("the distributed run needs root, unshare and ip (private network namespace)")
     out = tmp_path_factory.mktemp("launch")
     rec = out / "run.mcap"
-    run([NETNS_RUN, SCENARIO, "--out", out, "--record", rec, "--quiet"], timeout=600)
+    run([NETNS_RUN, SCENARIO, "--law", "paper", "--out", out, "--record", rec, "--quiet"],
+        timeout=600)
     return out, Recording(rec)
 
 
