@@ -48,7 +48,8 @@ impl Clock {
 pub struct LaunchArgs {
     /// Scenario file (YAML).
     pub scenario: PathBuf,
-    /// Output folder: summary.json, summary.txt, trajectory.csv, logs/ (created if missing).
+    /// Output folder: summary.json, summary.txt, trajectory.csv, safety.csv, logs/ (created if
+    /// missing).
     #[arg(long, default_value = "out/launch")]
     pub out: PathBuf,
     /// Clock mode.
@@ -650,7 +651,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             println!("!! agent process lost during the run: {l} (see summary.json \"faults\")");
         }
         println!(
-            "distributed run: {} processes, {} ticks in {:.2} s; wrote {}/summary.json, trajectory.csv, logs/",
+            "distributed run: {} processes, {} ticks in {:.2} s; wrote {}/summary.json, trajectory.csv, safety.csv, logs/",
             summary["processes"],
             summary["ticks"],
             summary["wall_s"].as_f64().unwrap_or(f64::NAN),

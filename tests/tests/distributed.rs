@@ -264,9 +264,17 @@ fn realtime_generated_scenarios_hold_every_safety_spec() {
             "connectivity",
             "singularity",
         ] {
-            assert_eq!(s["specs"][spec]["held"], true, "seed {seed} {spec}: {}", s["specs"]);
+            assert_eq!(
+                s["specs"][spec]["held"], true,
+                "seed {seed} {spec}: {}",
+                s["specs"]
+            );
         }
-        assert_eq!(s["safety"]["complete"], true, "seed {seed}: {}", s["safety"]);
+        assert_eq!(
+            s["safety"]["complete"], true,
+            "seed {seed}: {}",
+            s["safety"]
+        );
         eprintln!(
             "realtime, generated seed {seed}: the layer acted on {} agent-ticks, {} uncertified",
             s["safety"]["acted_ticks"], s["safety"]["uncertified_ticks"]
