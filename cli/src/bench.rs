@@ -174,8 +174,8 @@ fn measure(s: &Scenario, seconds: f64) -> InProcess {
     let start = Instant::now();
     let mut ticks = 0;
     while !w.done() && (ticks < 20 || start.elapsed().as_secs_f64() < seconds) {
-        let u = agents.controls(&w);
-        if w.step(&u).is_err() {
+        let c = agents.controls(&w);
+        if w.step_with(&c.u, &c.potentials).is_err() {
             break;
         }
         ticks += 1;
@@ -386,7 +386,13 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     c.short.agents.len() + 1,
                     c.short.ticks()
                 );
-                let outcome = dist::run(&label, &c.short, &dir, &setup, launch::Clock::Lockstep);
+                let outcome = dist::run(
+                    &label,
+                    &c.short,
+                    &dir,
+                    &setup,
+                    formation_core::run::ClockMode::Lockstep,
+                );
                 let Some(r) = judged(&label, outcome) else {
                     return Ok(stopped(&work));
                 };
@@ -428,7 +434,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 c.short.t_final
             );
             let dir = work.join("paper_realtime");
-            let clock = launch::Clock::Realtime;
+            let clock = formation_core::run::ClockMode::Realtime;
             let label = "[realtime] paper";
             let Some(r) = judged(label, dist::run(label, &c.short, &dir, &setup, clock)) else {
                 return Ok(stopped(&work));

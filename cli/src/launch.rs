@@ -12,7 +12,8 @@
 
 use crate::affinity::{self, Affinity, Placement};
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::Args;
+use formation_core::run::ClockMode;
 use std::fs::{File, OpenOptions};
 use std::io::{IsTerminal, Read, Seek, SeekFrom, Write};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -26,23 +27,6 @@ pub const EXIT_PROCESS_FAILED: i32 = 3;
 /// Exit status when stopped by a signal.
 pub const EXIT_INTERRUPTED: i32 = 130;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Clock {
-    /// The world waits for every u_i of tick k before stepping; reproducible; as fast as possible.
-    Lockstep,
-    /// The world steps on the wall clock holding the last u_i; agents run on their own timers.
-    Realtime,
-}
-
-impl Clock {
-    pub(crate) fn as_str(self) -> &'static str {
-        match self {
-            Clock::Lockstep => "lockstep",
-            Clock::Realtime => "realtime",
-        }
-    }
-}
-
 /// Arguments of `formation launch`.
 #[derive(Debug, Args)]
 pub struct LaunchArgs {
@@ -52,9 +36,11 @@ pub struct LaunchArgs {
     /// missing).
     #[arg(long, default_value = "out/launch")]
     pub out: PathBuf,
-    /// Clock mode.
-    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
-    pub clock: Clock,
+    /// Clock mode: lockstep (the world waits for every u_i of tick k before stepping;
+    /// reproducible; as fast as possible) or realtime (the world steps on the wall clock holding
+    /// the last u_i; agents run on their own timers).
+    #[arg(long, default_value = "lockstep")]
+    pub clock: ClockMode,
     /// DDS domain id for every process (default: ROS_DOMAIN_ID, else 0). Runs on different
     /// domains do not see each other.
     #[arg(long)]

@@ -11,7 +11,8 @@ mod progress;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
-use formation_core::summary::RunMeta;
+use formation_core::run::{ClockMode, Mode, RunMeta};
+use formation_core::summary::Summary;
 use formation_core::{sim, validate, Scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -167,12 +168,15 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
         }
     };
     bar.finish();
-    let mut summary = w.summary(RunMeta {
-        mode: "in_process".into(),
-        clock: "lockstep".into(),
-        wall_s: start.elapsed().as_secs_f64(),
-        processes: 1,
-    });
+    let mut summary = Summary::of(
+        &w,
+        RunMeta {
+            mode: Mode::InProcess,
+            clock: ClockMode::Lockstep,
+            wall_s: start.elapsed().as_secs_f64(),
+            processes: 1,
+        },
+    );
     summary.safety = Some(log.summary(&s));
     write_file(&a.out.join("summary.json"), &summary.to_json_pretty())?;
     write_file(&a.out.join("scenario.yaml"), &s.to_yaml())?;

@@ -258,8 +258,8 @@ fn run_sampled(s: &Scenario, term_delay: usize) -> RunResult {
     let mut agents = Agents::new(s).with_term_delay(term_delay);
     let mut w = World::new(s).without_recording();
     while !w.done() {
-        let u = agents.controls(&w);
-        if w.step(&u).is_err() || !w.monitor().violations.is_empty() {
+        let c = agents.controls(&w);
+        if w.step_with(&c.u, &c.potentials).is_err() || !w.monitor().violations.is_empty() {
             break;
         }
     }

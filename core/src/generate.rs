@@ -14,8 +14,7 @@
 //! they all come from one target configuration. [`random`] keeps only what `formation check`
 //! accepts.
 
-use crate::potential::Barriers;
-use crate::scenario::{AgentParams, Edge, Obstacle, Scenario};
+use crate::scenario::{AgentParams, Barriers, Edge, Obstacle, Scenario};
 use crate::validate;
 use nalgebra::{Vector3, Vector6};
 use std::f64::consts::PI;

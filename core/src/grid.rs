@@ -2,12 +2,15 @@
 //! the in-process simulator and the spec monitor use it for large teams.
 
 use crate::control::Observation;
-use crate::monitor::GRID_MIN_AGENTS;
 use crate::scenario::Scenario;
 use nalgebra::Vector3;
 use std::borrow::Cow;
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
+
+/// Teams larger than this use the spatial grids (the spec monitor's inter-agent margin, the
+/// in-process sensing, [`Candidates`]); smaller ones compare every pair.
+pub const GRID_MIN_AGENTS: usize = 200;
 
 /// Cells are keyed by one u64 mixed from the three cell coordinates. Two cells may share a
 /// key; that only adds candidates, and every query returns a superset anyway.

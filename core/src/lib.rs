@@ -22,6 +22,7 @@ pub mod grid;
 pub mod monitor;
 pub mod potential;
 pub mod reference;
+pub mod run;
 pub mod safety;
 pub mod safety_log;
 pub mod scenario;

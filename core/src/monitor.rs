@@ -9,7 +9,7 @@
 //! * singularity `pi/2 - max |theta_i|`;
 //! * formation: `max over edges ||x_i - x_j - x_ij,des||` at the final time, below the tolerance.
 
-use crate::grid::{CellGrid, Grid};
+use crate::grid::{CellGrid, Grid, GRID_MIN_AGENTS};
 use crate::scenario::Scenario;
 use crate::state::AgentState;
 use nalgebra::Vector3;
@@ -211,9 +211,6 @@ fn pair_gap(s: &Scenario, i: usize, j: usize, pi: &Vector3<f64>, pj: &Vector3<f6
 fn pair_at(s: &Scenario, i: usize, j: usize) -> String {
     format!("agents {}-{}", s.agents[i].id, s.agents[j].id)
 }
-
-/// Teams larger than this use the spatial grid for the inter-agent margin.
-pub const GRID_MIN_AGENTS: usize = 200;
 
 /// The side of the grid cells of the inter-agent search: the largest sensing radius, and at
 /// least four body radii.
@@ -588,7 +585,7 @@ impl SpecMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::potential::Barriers;
+    use crate::scenario::Barriers;
     use crate::scenario::{AgentParams, Edge, Obstacle};
     use nalgebra::{Vector3, Vector6};
 

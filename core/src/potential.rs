@@ -8,6 +8,7 @@
 //!
 //! The potential is called `potential` (not `phi`, which is the roll angle).
 
+pub use crate::scenario::Barriers;
 use crate::scenario::{AgentId, AgentParams, Scenario};
 use nalgebra::{Vector3, Vector6};
 
@@ -92,19 +93,6 @@ pub struct Evaluation {
     /// `grad_{x_t} P_i` for every agent t the potential depends on, `(t, gradient)`;
     /// the first entry is agent i itself, then the sensed agents in the order given.
     pub gradients: Vec<(AgentId, Vector6<f64>)>,
-}
-
-/// Switches for ablation studies; every barrier is on in normal use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Barriers {
-    /// Inter-agent collision factors `b_ij,a`.
-    pub agent: bool,
-}
-
-impl Default for Barriers {
-    fn default() -> Self {
-        Barriers { agent: true }
-    }
 }
 
 /// Evaluates agent `me`'s potential given its state `x` and the agents it senses (`sensed`,

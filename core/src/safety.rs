@@ -761,7 +761,7 @@ pub fn braking(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::potential::Barriers;
+    use crate::scenario::Barriers;
     use crate::scenario::{Edge, Obstacle, SafetyParams};
     use crate::world::World;
     use proptest::prelude::*;

@@ -325,6 +325,19 @@ fn default_gravity() -> f64 {
     9.81
 }
 
+/// Switches for ablation studies; every barrier is on in normal use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Barriers {
+    /// Inter-agent collision factors `b_ij,a`.
+    pub agent: bool,
+}
+
+impl Default for Barriers {
+    fn default() -> Self {
+        Barriers { agent: true }
+    }
+}
+
 /// A spherical static obstacle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Obstacle {
@@ -385,7 +398,7 @@ pub struct Scenario {
     /// Parameters of the safety layer (`law: safe`).
     pub safety: SafetyParams,
     /// Barrier switches; all on unless an ablation study turns one off (never from a file).
-    pub barriers: crate::potential::Barriers,
+    pub barriers: Barriers,
     /// Cache of each agent's edges, built on first use of [`Scenario::edges_of`]: leave it
     /// `Default::default()`, and build a new `Scenario` rather than editing `edges` afterwards.
     pub edge_index: EdgeIndex,

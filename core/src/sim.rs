@@ -5,16 +5,25 @@
 
 use crate::control::{self, Gradient, GradientTerm};
 use crate::controller::Controller;
-use crate::grid::{Candidates, CellGrid};
-use crate::monitor::GRID_MIN_AGENTS;
+use crate::grid::{Candidates, CellGrid, GRID_MIN_AGENTS};
 use crate::potential::{self, Evaluation, Sensed};
 use crate::safety::{Limits, Neighbour, Outcome};
 use crate::safety_log::{Record, SafetyLog};
 use crate::scenario::Scenario;
 use crate::state::AgentState;
-use crate::world::{for_each_chunk, World};
+use crate::world::{for_each_chunk, Potentials, World};
 use nalgebra::{Vector3, Vector6};
 use std::collections::VecDeque;
+
+/// Every agent's wrench for one tick, and the gamma and beta each evaluated on the way (for
+/// [`World::step_with`], which then records them instead of evaluating them again).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Controls {
+    /// One wrench per agent, ascending id.
+    pub u: Vec<Vector6<f64>>,
+    /// One entry per agent (`None`: potential undefined); empty when not evaluated.
+    pub potentials: Potentials,
+}
 
 /// The agents' side of an in-process run: what each agent process keeps from tick to tick
 /// (its safety layer's planning constants, the terms it received late, the layer's records).
@@ -79,9 +88,8 @@ impl Agents {
     /// form): the same sensed sets, the same potentials, the terms addressed to each agent
     /// summed in ascending source id. Only the bookkeeping differs: the sensed sets come from a
     /// dense cell grid, and each term is added to its target's running sum instead of being
-    /// queued. As a side effect the world keeps every agent's gamma and beta of this tick, so
-    /// that [`World::step`] does not evaluate the potentials a second time.
-    pub fn controls(&mut self, w: &World) -> Vec<Vector6<f64>> {
+    /// queued. The gamma and beta of every agent come along, for [`World::step_with`].
+    pub fn controls(&mut self, w: &World) -> Controls {
         let s = w.scenario();
         if self.limits.len() != s.agents.len() {
             // Agents of another scenario: start over with this one's.
@@ -92,13 +100,16 @@ impl Agents {
         // the sensing model's sort and dedup by id are the identity on ascending indices.
         if !s.agents.windows(2).all(|p| p[0].id < p[1].id) {
             let reference = self.controls_reference(w);
-            return reference.into_iter().map(|o| o.u).collect();
+            return Controls {
+                u: reference.into_iter().map(|o| o.u).collect(),
+                potentials: Vec::new(),
+            };
         }
         let outcomes = sensed_potentials(s, w.states());
         let n = s.agents.len();
         let mut sum = vec![Vector6::zeros(); n];
         let mut own = vec![Vector6::zeros(); n];
-        let mut evals: Vec<Option<(f64, f64)>> = Vec::with_capacity(n);
+        let mut evals: Potentials = Vec::with_capacity(n);
         let mut others_age = 0.0;
         if self.term_delay == 0 {
             for (j, o) in outcomes.iter().enumerate() {
@@ -147,8 +158,10 @@ impl Agents {
                 outcome.u
             })
             .collect();
-        w.keep_evaluations(evals);
-        u
+        Controls {
+            u,
+            potentials: evals,
+        }
     }
 
     /// Agent `i`'s wrench from its summed gradient (`None`: its potential is undefined) and the
@@ -212,7 +225,7 @@ impl Agents {
 /// delay, no log kept). For one-off calls; a run keeps one [`Agents`] (its planning constants
 /// cost O(N^2) to build).
 pub fn controls(w: &World) -> Vec<Vector6<f64>> {
-    Agents::new(w.scenario()).controls(w)
+    Agents::new(w.scenario()).controls(w).u
 }
 
 /// Theorem 1 exactly as printed for every agent at the given states (`s.agents` order): the
@@ -333,9 +346,9 @@ pub fn run_with(
 ) -> (World, SafetyLog) {
     let mut w = World::new(s);
     while !w.done() {
-        let u = agents.controls(&w);
+        let c = agents.controls(&w);
         // `controls` returns one wrench per agent and the loop stops at t_final.
-        if w.step(&u).is_err() {
+        if w.step_with(&c.u, &c.potentials).is_err() {
             break;
         }
         on_tick(&w);
@@ -368,8 +381,8 @@ mod tests {
                     .map(|o| o.u)
                     .collect();
                 let fast = agents.controls(&w);
-                assert_eq!(fast, reference, "n {n} spread {spread}");
-                w.step(&fast).unwrap();
+                assert_eq!(fast.u, reference, "n {n} spread {spread}");
+                w.step_with(&fast.u, &fast.potentials).unwrap();
             }
         }
     }

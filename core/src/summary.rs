@@ -9,23 +9,14 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
-/// How the run was made.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunMeta {
-    /// "in_process" or "distributed".
-    pub mode: String,
-    /// "lockstep" or "realtime".
-    pub clock: String,
-    pub wall_s: f64,
-    /// OS processes that took part.
-    pub processes: u32,
-}
+pub use crate::run::RunMeta;
+use crate::run::{ClockMode, Mode};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub scenario: String,
-    pub mode: String,
-    pub clock: String,
+    pub mode: Mode,
+    pub clock: ClockMode,
     pub t_final: f64,
     pub ticks: u64,
     pub wall_s: f64,
@@ -178,7 +169,14 @@ pub struct Convergence {
 /// Below this speed [m/s or rad/s] at t_final an unconverged formation counts as stalled.
 pub const STALL_SPEED: f64 = 1e-3;
 
-pub(crate) fn build(w: &World, meta: RunMeta) -> Summary {
+impl Summary {
+    /// The summary of the run `w` (at its end), made as `meta` says.
+    pub fn of(w: &World, meta: RunMeta) -> Summary {
+        build(w, meta)
+    }
+}
+
+fn build(w: &World, meta: RunMeta) -> Summary {
     let s = w.scenario();
     let errors = w.edge_errors();
     let settling = w.settling_times();

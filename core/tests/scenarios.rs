@@ -1,8 +1,9 @@
 //! The shipped scenarios, run in-process: every one holds all six specs and converges, the
 //! crossing really crosses and needs its barriers, the printed paper example stalls.
 
+use formation_core::run::{ClockMode, Mode, RunMeta};
 use formation_core::scenario::Law;
-use formation_core::summary::{RunMeta, Summary};
+use formation_core::summary::Summary;
 use formation_core::{sim, validate, Scenario, World};
 
 fn load(name: &str) -> Scenario {
@@ -17,12 +18,15 @@ fn load(name: &str) -> Scenario {
 
 fn run(s: &Scenario) -> (World, Summary) {
     let (w, log) = sim::run_with(s, sim::Agents::new(s), |_| {});
-    let mut summary = w.summary(RunMeta {
-        mode: "in_process".into(),
-        clock: "lockstep".into(),
-        wall_s: 0.0,
-        processes: 1,
-    });
+    let mut summary = Summary::of(
+        &w,
+        RunMeta {
+            mode: Mode::InProcess,
+            clock: ClockMode::Lockstep,
+            wall_s: 0.0,
+            processes: 1,
+        },
+    );
     summary.safety = Some(log.summary(s));
     (w, summary)
 }

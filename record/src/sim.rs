@@ -103,11 +103,12 @@ pub fn simulate(
                 stamp,
             )?;
         }
-        let u = agents.controls(&w);
-        for (i, ui) in u.iter().enumerate() {
+        let c = agents.controls(&w);
+        for (i, ui) in c.u.iter().enumerate() {
             rec.write(&topics.wrench[i], &nd::wrench_msg(&clock, k, ui), stamp)?;
         }
-        w.step(&u).map_err(|e| anyhow!("{e}"))?;
+        w.step_with(&c.u, &c.potentials)
+            .map_err(|e| anyhow!("{e}"))?;
         on_tick(&w);
     }
     Ok((w, agents.into_log()))

@@ -25,40 +25,7 @@ pub mod exit {
     pub const INTERRUPTED: i32 = 130;
 }
 
-/// How the world advances time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ClockMode {
-    /// Each tick waits for every u_i of that tick (reproducible, as fast as possible).
-    Lockstep,
-    /// The world steps on the wall clock holding the last u_i; agents run their own timers.
-    Realtime,
-}
-
-impl ClockMode {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ClockMode::Lockstep => "lockstep",
-            ClockMode::Realtime => "realtime",
-        }
-    }
-}
-
-impl std::str::FromStr for ClockMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "lockstep" => Ok(ClockMode::Lockstep),
-            "realtime" => Ok(ClockMode::Realtime),
-            _ => Err(format!("unknown clock mode {s:?} (lockstep | realtime)")),
-        }
-    }
-}
-
-impl std::fmt::Display for ClockMode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+pub use formation_core::run::ClockMode;
 
 /// Reads and validates a scenario file. An invalid scenario is an error unless
 /// `allow_infeasible` (then its report is logged and it runs anyway).

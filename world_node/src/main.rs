@@ -16,8 +16,9 @@
 use anyhow::{anyhow, Context as _, Result};
 use clap::Parser;
 use formation_core::control;
+use formation_core::run::{Mode, RunMeta};
 use formation_core::safety_log::{Record, SafetyLog};
-use formation_core::summary::RunMeta;
+use formation_core::summary::Summary;
 use formation_core::{AgentId, Scenario, World};
 use formation_msgs::formation_msgs::{
     AgentState as StateMsg, AgentStates, NodeStatus, SafetyReport,
@@ -227,12 +228,15 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
             }
             let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
             let safety = node.collect_safety_reports(Duration::from_secs(3));
-            let mut summary = w.summary(RunMeta {
-                mode: "distributed".into(),
-                clock: args.clock.as_str().into(),
-                wall_s: wall.as_secs_f64(),
-                processes: node.ids.len() as u32 + 1,
-            });
+            let mut summary = Summary::of(
+                &w,
+                RunMeta {
+                    mode: Mode::Distributed,
+                    clock: args.clock,
+                    wall_s: wall.as_secs_f64(),
+                    processes: node.ids.len() as u32 + 1,
+                },
+            );
             summary.faults = Some(node.roster.faults());
             summary.safety = Some(safety.summary(&node.s));
             ros_shell::stats::print_line(

@@ -6,8 +6,9 @@
 use super::procs::{self, Child, Usage};
 use super::stats::{self, NodeStats, RunStats};
 use crate::affinity::Placement;
-use crate::launch::{self, Clock, SIGNALLED};
+use crate::launch::{self, SIGNALLED};
 use anyhow::{Context, Result};
+use formation_core::run::ClockMode;
 use formation_core::Scenario;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -63,7 +64,13 @@ pub enum Outcome {
 
 /// Runs `s` distributed with `clock` in `dir` (scenario.yaml, summary.json, logs/); `label`
 /// names it in the progress lines.
-pub fn run(label: &str, s: &Scenario, dir: &Path, setup: &Setup, clock: Clock) -> Result<Outcome> {
+pub fn run(
+    label: &str,
+    s: &Scenario,
+    dir: &Path,
+    setup: &Setup,
+    clock: ClockMode,
+) -> Result<Outcome> {
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));

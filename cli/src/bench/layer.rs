@@ -45,8 +45,8 @@ fn ticks_per_s(s: &Scenario, budget_s: f64) -> f64 {
     let start = Instant::now();
     let mut ticks = 0u64;
     while !w.done() && (ticks < 20 || start.elapsed().as_secs_f64() < budget_s) {
-        let u = agents.controls(&w);
-        if w.step(&u).is_err() {
+        let c = agents.controls(&w);
+        if w.step_with(&c.u, &c.potentials).is_err() {
             break;
         }
         ticks += 1;
