@@ -16,6 +16,7 @@ pub mod campaign;
 pub mod control;
 pub mod controller;
 pub mod dynamics;
+pub mod exchange;
 pub mod generate;
 pub mod geometry;
 pub mod grid;

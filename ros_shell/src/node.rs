@@ -83,29 +83,6 @@ pub fn state_of(m: &fm::AgentState) -> AgentState {
     }
 }
 
-/// The agents (indices into `s.agents`) that agent `j`'s potential depends on at a tick, other
-/// than itself: the ones it senses. Agent j sends each of them their gradient terms on their
-/// `/agent_<t>/incoming_terms`, and nobody else (an agent does not receive what it cannot
-/// use). `obs` holds every agent's observation in `s.agents` order. The predicate is
-/// `control::sensed` itself, so sender and receiver decide alike, bit for bit.
-pub fn audience(s: &Scenario, j: usize, obs: &[Observation]) -> Vec<usize> {
-    formation_core::control::sensed(&s.agents[j], &obs[j].x, obs)
-        .into_iter()
-        .filter_map(|o| s.index_of(o.id))
-        .collect()
-}
-
-/// The agents (indices) whose audience includes agent `me`: whose terms `me` waits for.
-pub fn senders_to(s: &Scenario, me: usize, obs: &[Observation]) -> Vec<usize> {
-    (0..s.agents.len())
-        .filter(|&j| {
-            j != me
-                && !formation_core::control::sensed(&s.agents[j], &obs[j].x, &obs[me..=me])
-                    .is_empty()
-        })
-        .collect()
-}
-
 /// When a lockstep node sends a tick's samples again while that tick does not advance (the
 /// best-effort topics, [`crate::qos::best_effort`]): four mean cycles, so that a busy
 /// machine's ordinary waits do not double the traffic, within [`Resend::MIN`]..=[`Resend::MAX`].
@@ -145,35 +122,6 @@ impl Resend {
         }
         std::time::Duration::from_secs_f64(4.0 * self.cycle_s).clamp(Self::MIN, Self::MAX)
     }
-}
-
-/// How far beyond its sensing radius agent j keeps a line open to another agent (a writer on
-/// that agent's `incoming_terms`), as a multiple of d_j. Opened ahead of need, discovery has
-/// matched the line by the time the first term goes out on it; opened only to agents that are
-/// near, a team of N does not announce N^2 endpoints at start-up (64 agents would announce
-/// ~4400, past the 4096 samples a RustDDS SEDP reader holds while it repairs a gap: the
-/// announcements lost there are never repaired, docs/distributed.md "Start-up at scale").
-pub const CONTACT_FACTOR: f64 = 1.5;
-
-/// The agents (indices, not j) within [`CONTACT_FACTOR`] x d_j of agent j: the ones it keeps a
-/// line to. A superset of [`audience`].
-pub fn contacts(s: &Scenario, j: usize, obs: &[Observation]) -> Vec<usize> {
-    let r = CONTACT_FACTOR * s.agents[j].sensing_radius;
-    let p = obs[j].x.fixed_rows::<3>(0);
-    (0..s.agents.len())
-        .filter(|&t| t != j && (obs[t].x.fixed_rows::<3>(0) - p).norm_squared() < r * r)
-        .collect()
-}
-
-/// Every agent's observation at t = 0 (`s.agents` order), from the scenario.
-pub fn initial_observations(s: &Scenario) -> Vec<Observation> {
-    s.agents
-        .iter()
-        .map(|a| Observation {
-            id: a.id,
-            x: AgentState::at_rest(a.p0, a.q0).x,
-        })
-        .collect()
 }
 
 /// The observation an agent makes of a state message.
@@ -333,6 +281,17 @@ pub fn status_msg(
     }
 }
 
+/// The status message with which the world announces its clock mode (STARTING and RUNNING);
+/// an agent started with another `--clock` stops with an error ([`clock_of_status`]).
+pub fn clock_status(mode: ClockMode) -> String {
+    format!("clock={mode}")
+}
+
+/// The clock mode a world status announces ([`clock_status`]), as written.
+pub fn clock_of_status(m: &fm::NodeStatus) -> Option<&str> {
+    m.message.strip_prefix("clock=")
+}
+
 /// A duration argument in seconds.
 pub fn seconds(s: &str) -> Result<std::time::Duration, String> {
     let v: f64 = s
@@ -454,7 +413,6 @@ pub fn apply_overrides(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use formation_core::generate;
 
     #[test]
     fn resend_waits_four_mean_cycles_within_its_bounds() {
@@ -470,31 +428,6 @@ mod tests {
         let mut fast = Resend::default();
         fast.note_cycle(Duration::from_micros(100));
         assert_eq!(fast.after(), Resend::MIN);
-    }
-
-    #[test]
-    fn contacts_hold_the_audience_and_keep_a_big_team_from_announcing_n_squared_lines() {
-        let s = generate::lattice(64, 1);
-        let obs = initial_observations(&s);
-        let mut lines = 0;
-        for j in 0..s.agents.len() {
-            let c = contacts(&s, j, &obs);
-            assert!(!c.contains(&j));
-            for t in audience(&s, j, &obs) {
-                assert!(c.contains(&t), "agent {j} senses {t} without a line to it");
-            }
-            lines += c.len();
-        }
-        // 64 x 63 = 4032 lines if every agent had one to every other.
-        assert!(lines < 64 * 63 / 2, "{lines} lines");
-        // An agent far away gets no line, one within 1.5 d_j does.
-        let mut far = obs.clone();
-        far[1].x[0] = far[0].x[0] + 1.49 * s.agents[0].sensing_radius;
-        far[1].x[1] = far[0].x[1];
-        far[1].x[2] = far[0].x[2];
-        assert!(contacts(&s, 0, &far).contains(&1));
-        far[1].x[0] = far[0].x[0] + 1.51 * s.agents[0].sensing_radius;
-        assert!(!contacts(&s, 0, &far).contains(&1));
     }
 
     /// Every constraint crosses the wire and back unchanged, the codes are those of

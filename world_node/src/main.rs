@@ -643,7 +643,7 @@ impl WorldNode {
     /// Start-up: wait until every agent is READY (it has discovered every endpoint it needs)
     /// and this node has discovered every endpoint it needs.
     fn handshake(&mut self, timeout: Duration) -> Result<(), Abort> {
-        self.publish_status(NodeStatus::STARTING, 0, format!("clock={}", self.mode));
+        self.publish_status(NodeStatus::STARTING, 0, nd::clock_status(self.mode));
         let t0 = Instant::now();
         let mut last_check = Instant::now() - Duration::from_secs(1);
         let mut last_report = Instant::now();
@@ -852,7 +852,7 @@ impl WorldNode {
         startup_timeout: Duration,
     ) -> Result<(), Abort> {
         let n = self.ids.len();
-        self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
+        self.publish_status(NodeStatus::RUNNING, 0, nd::clock_status(self.mode));
         self.listeners.start(self.tool_topics.len());
         let t0 = Instant::now();
         let mut last_progress = Instant::now();
@@ -1063,7 +1063,7 @@ impl WorldNode {
         max_u_age: u64,
     ) -> Result<(), Abort> {
         let n = self.ids.len();
-        self.publish_status(NodeStatus::RUNNING, 0, format!("clock={}", self.mode));
+        self.publish_status(NodeStatus::RUNNING, 0, nd::clock_status(self.mode));
         self.listeners.start(self.tool_topics.len());
         self.publish_tick(w)?;
         let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
