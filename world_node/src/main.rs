@@ -13,9 +13,8 @@
 //! Progress goes to stderr as `PROGRESS tick ticks t max_edge_error` lines (the launcher reads
 //! them) besides the log.
 
-use anyhow::{anyhow, Context as _, Result};
+use anyhow::{Context as _, Result};
 use clap::Parser;
-use formation_core::control;
 use formation_core::run::{Mode, RunMeta};
 use formation_core::safety_log::{Record, SafetyLog};
 use formation_core::summary::Summary;
@@ -27,12 +26,11 @@ use formation_msgs::geometry_msgs::WrenchStamped;
 use formation_msgs::nav_msgs::Odometry;
 use formation_msgs::rosgraph_msgs::Clock;
 use log::{error, info, warn};
-use nalgebra::Vector6;
+use protocol::{Abort, Action, Outbox, Protocol, Session, Status, Timeouts};
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, exit, ClockMode};
 use ros_shell::params::ParamStore;
 use ros_shell::ros_args::RosArgs;
-use ros_shell::stats::Phases;
 use ros_shell::{hex, qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use roster::{Offer, Roster};
 use std::cell::RefCell;
@@ -41,6 +39,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 mod params;
+mod protocol;
 mod roster;
 mod viz;
 
@@ -115,12 +114,7 @@ impl std::fmt::Display for BadInput {
 }
 impl std::error::Error for BadInput {}
 
-/// Why the run stopped early.
-enum Abort {
-    Interrupted(i32),
-    Failed(String),
-}
-
+/// The world's DDS endpoints, the tools' topics and the recorder.
 struct WorldNode {
     s: Scenario,
     clock: TickClock,
@@ -145,27 +139,18 @@ struct WorldNode {
     rec: Option<formation_record::node::WorldRecorder>,
     /// `/tf`, `/world/markers`, `/diagnostics`.
     viz: RefCell<viz::Viz>,
-    /// Who is in the loop, whose wrenches are accepted, what was rejected.
-    roster: Roster,
     /// The per-tick tool topics (`/agent_<i>/state` x N, `/agent_<i>/odom` x N, `/clock`,
     /// `/tf`) and whether each has a reader.
     tool_topics: Vec<String>,
     listeners: Listeners,
-    /// Wall time per phase of the tick loop (the `STATS` line).
-    phases: Phases,
     /// Rejected wrenches logged so far (the log is rate-limited).
     warned_rejects: u64,
-    /// The last `/world/states` sample, sent again while its lockstep tick does not advance
-    /// (the agents read it best-effort, [`qos::best_effort`]).
+    /// The last `/world/states` sample, sent again while its tick does not advance (the agents
+    /// read it best-effort, [`qos::best_effort`]).
     last_states: Option<AgentStates>,
-    /// When that happens (cycle: states out -> every u in).
-    resend: nd::Resend,
-    /// `/world/states` samples sent again.
-    states_resent: u64,
-    /// Lockstep: the ticks from the middle one to the last, and their wall time [s] (the
-    /// `STATS` line's `second_half_ticks` and `second_half_s`: the rate once start-up
-    /// transients are over).
-    second_half: Option<(u64, f64)>,
+    /// When the run's first tick went out, and the last `PROGRESS` line.
+    t0: Instant,
+    last_progress: Instant,
     /// `/safety_reports`: each agent's safety-layer record, read at the end of the run; created
     /// once the handshake is done (not in the start-up flood, docs/distributed.md).
     safety_sub: Option<Sub<SafetyReport>>,
@@ -174,22 +159,29 @@ struct WorldNode {
 }
 
 fn run(args: &Args, ros: RosArgs) -> Result<i32> {
-    let s = nd::load_scenario(&args.scenario, args.allow_infeasible)
-        .map_err(|e| BadInput(format!("{e:#}")))?;
-    let clock = TickClock::new(s.control_period).map_err(|e| BadInput(format!("{e:#}")))?;
+    let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
+    let s = nd::load_scenario(&args.scenario, args.allow_infeasible).map_err(bad)?;
+    let clock = TickClock::new(s.control_period).map_err(bad)?;
     let domain = match args.domain {
         Some(d) => d,
-        None => ros_shell::domain_id_from_env().map_err(|e| BadInput(format!("{e:#}")))?,
+        None => ros_shell::domain_id_from_env().map_err(bad)?,
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
-    let params =
-        params::world_params(args, &s, domain, &ros).map_err(|e| BadInput(format!("{e:#}")))?;
-    let startup_timeout = Duration::from_secs_f64(params.f64("startup_timeout"));
-    let tick_timeout = Duration::from_secs_f64(params.f64("tick_timeout"));
+    let params = params::world_params(args, &s, domain, &ros).map_err(bad)?;
+    let timeouts = Timeouts {
+        startup: Duration::from_secs_f64(params.f64("startup_timeout")),
+        tick: Duration::from_secs_f64(params.f64("tick_timeout")),
+    };
     let max_u_age = params.i64("max_u_age") as u64;
+    let max_rate = params.f64("max_rate");
     let start_delay = Duration::from_secs_f64(params.f64("start_delay"));
+    let roster = Roster::new(
+        &s.agents.iter().map(|a| a.id).collect::<Vec<_>>(),
+        params.f64("max_wrench"),
+    );
+    let mut session = Session::new(World::new(&s), roster);
     let mut node = WorldNode::new(s, clock, args.clock, domain, ros, params)?;
     if let Some(path) = &args.record {
         let rec =
@@ -205,31 +197,37 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
         args.clock,
         domain
     );
-    let result = node.handshake(startup_timeout).and_then(|()| {
-        node.safety_sub = Some(
-            node.sh
-                .subscription(names::SAFETY_REPORTS, qos::control())?,
-        );
-        node.hold(start_delay)?;
-        let mut w = World::new(&node.s);
-        let start = Instant::now();
-        match args.clock {
-            ClockMode::Lockstep => node.lockstep(&mut w, tick_timeout, startup_timeout)?,
-            ClockMode::Realtime => {
-                node.realtime(&mut w, tick_timeout, startup_timeout, max_u_age)?
-            }
-        }
-        Ok((w, start.elapsed()))
-    });
+    let mut proto = None;
+    let result = node
+        .handshake(&mut session, timeouts.startup)
+        .and_then(|()| {
+            node.safety_sub = Some(
+                node.sh
+                    .subscription(names::SAFETY_REPORTS, qos::control())?,
+            );
+            node.hold(&session, start_delay)?;
+            let start = Instant::now();
+            let p = proto.insert(Protocol::new(
+                args.clock, timeouts, max_rate, max_u_age, &session, start,
+            ));
+            node.drive(&mut session, p)?;
+            Ok(start.elapsed())
+        });
+    if let Some(Protocol::Realtime(p)) = &proto {
+        p.report(&session);
+    }
+    let states_resent = proto.as_ref().map_or(0, Protocol::states_resent);
     match result {
-        Ok((w, wall)) => {
+        Ok(wall) => {
+            let w = &session.w;
             if let Some(rec) = &node.rec {
                 rec.complete_terms(&mut node.sh, args.clock, Duration::from_secs(2));
             }
             let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
-            let safety = node.collect_safety_reports(Duration::from_secs(3));
+            let safety = node.collect_safety_reports(&session, Duration::from_secs(3));
+            let w = &session.w;
             let mut summary = Summary::of(
-                &w,
+                w,
                 RunMeta {
                     mode: Mode::Distributed,
                     clock: args.clock,
@@ -237,18 +235,19 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                     processes: node.ids.len() as u32 + 1,
                 },
             );
-            summary.faults = Some(node.roster.faults());
+            summary.faults = Some(session.roster.faults());
             summary.safety = Some(safety.summary(&node.s));
+            let second_half = proto.as_ref().and_then(Protocol::second_half);
             ros_shell::stats::print_line(
                 "/world",
                 w.tick(),
-                &node.phases,
+                &session.phases,
                 serde_json::json!({
-                    "rejected_wrenches": node.roster.rejected_total(),
-                    "states_resent": node.states_resent,
+                    "rejected_wrenches": session.roster.rejected_total(),
+                    "states_resent": states_resent,
                     "lost": summary.faults.as_ref().map_or(0, |f| f.lost.len()),
-                    "second_half_ticks": node.second_half.map(|h| h.0),
-                    "second_half_s": node.second_half.map(|h| h.1),
+                    "second_half_ticks": second_half.map(|h| h.0),
+                    "second_half_s": second_half.map(|h| h.1),
                 }),
             );
             write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
@@ -265,10 +264,10 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 1e3 / ticks_per_s,
                 summary.all_specs_held
             );
-            if node.states_resent > 0 {
+            if states_resent > 0 {
                 info!(
                     "/world: /world/states sent again {} times (a tick that did not advance within {} ms or more: a sample lost on the way, or a slow agent)",
-                    node.states_resent,
+                    states_resent,
                     nd::Resend::MIN.as_millis()
                 );
             }
@@ -285,6 +284,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
             }
             println!("{table}");
             node.finish(
+                &session,
                 w.tick(),
                 NodeStatus::DONE,
                 format!("done; all_specs_held={}", summary.all_specs_held),
@@ -297,12 +297,12 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
         Err(Abort::Interrupted(sig)) => {
             let msg = format!("/world stopped by signal {sig}");
             error!("{msg}");
-            node.finish(0, NodeStatus::FAILED, msg);
+            node.finish(&session, 0, NodeStatus::FAILED, msg);
             Ok(exit::INTERRUPTED)
         }
         Err(Abort::Failed(msg)) => {
             error!("{msg}");
-            node.finish(0, NodeStatus::FAILED, msg);
+            node.finish(&session, 0, NodeStatus::FAILED, msg);
             Ok(exit::RUN_FAILED)
         }
     }
@@ -346,12 +346,6 @@ impl Listeners {
     }
 }
 
-impl From<anyhow::Error> for Abort {
-    fn from(e: anyhow::Error) -> Self {
-        Abort::Failed(format!("{e:#}"))
-    }
-}
-
 impl WorldNode {
     fn new(
         s: Scenario,
@@ -379,7 +373,6 @@ impl WorldNode {
         let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
-        let roster = Roster::new(&ids, sh.params.f64("max_wrench"));
         let tool_topics: Vec<String> = state_pubs
             .iter()
             .map(|p| p.topic.clone())
@@ -404,15 +397,12 @@ impl WorldNode {
             participants: HashMap::new(),
             rec: None,
             viz,
-            roster,
             tool_topics,
             listeners: Listeners::default(),
-            phases: Phases::new(&["publish", "wait_u", "physics"]),
             warned_rejects: 0,
             last_states: None,
-            resend: nd::Resend::default(),
-            states_resent: 0,
-            second_half: None,
+            t0: Instant::now(),
+            last_progress: Instant::now(),
             safety_sub: None,
         })
     }
@@ -420,7 +410,7 @@ impl WorldNode {
     /// The agents' safety-layer records of the run: every agent's report from its controller
     /// process, waited for up to `timeout` (agents not in the loop at the end are not waited
     /// for; whoever did not report is listed as missing).
-    fn collect_safety_reports(&mut self, timeout: Duration) -> SafetyLog {
+    fn collect_safety_reports(&mut self, session: &Session, timeout: Duration) -> SafetyLog {
         let n = self.ids.len();
         let mut got: Vec<Option<Vec<Record>>> = vec![None; n];
         let deadline = Instant::now() + timeout;
@@ -432,7 +422,7 @@ impl WorldNode {
                             warn!("/world: a safety report for unknown agent {} ignored", m.id);
                             continue;
                         };
-                        if !self.roster.has_controller(i, &writer) {
+                        if !session.roster.has_controller(i, &writer) {
                             warn!(
                                 "/world: a safety report for /agent_{} from participant {}, not its controller: ignored",
                                 m.id,
@@ -450,14 +440,14 @@ impl WorldNode {
                 }
                 Err(e) => warn!("/world: reading safety reports: {e:#}"),
             }
-            let waiting = (0..n).any(|i| got[i].is_none() && self.roster.is_active(i));
+            let waiting = (0..n).any(|i| got[i].is_none() && session.roster.is_active(i));
             if !waiting || Instant::now() >= deadline {
                 break;
             }
             let _ = self.sh.wait(Duration::from_millis(20));
         }
         let mut log = SafetyLog::default();
-        let mut lost = self
+        let mut lost = session
             .roster
             .faults()
             .lost
@@ -504,7 +494,7 @@ impl WorldNode {
     }
 
     /// Reads the agents' status topics; returns the agents that reported FAILED, with why.
-    fn poll_agent_status(&mut self) -> Result<Vec<(usize, String)>, Abort> {
+    fn poll_agent_status(&mut self, session: &Session) -> Result<Vec<(usize, String)>, Abort> {
         let mut failed = Vec::new();
         for (i, sub) in self.status_subs.iter().enumerate() {
             for (m, writer) in sub.take_all_from()? {
@@ -512,7 +502,7 @@ impl WorldNode {
                     rec.put(&sub.topic, &m, m.header.stamp);
                 }
                 // A rejected duplicate says goodbye too: only the controller speaks for i.
-                let c = self.roster.controller(i);
+                let c = session.roster.controller(i);
                 if c != GuidPrefix::default() && c != writer {
                     continue;
                 }
@@ -529,8 +519,8 @@ impl WorldNode {
     }
 
     /// Before tick 0 an agent that fails aborts the run.
-    fn poll_agent_status_or_abort(&mut self) -> Result<(), Abort> {
-        match self.poll_agent_status()?.into_iter().next() {
+    fn poll_agent_status_or_abort(&mut self, session: &Session) -> Result<(), Abort> {
+        match self.poll_agent_status(session)?.into_iter().next() {
             Some((_, msg)) => Err(Abort::Failed(msg)),
             None => Ok(()),
         }
@@ -538,7 +528,7 @@ impl WorldNode {
 
     /// Learns which remote participant is which agent (from the writers of its wrench topic);
     /// the process that said READY for an agent is its controller at tick 0.
-    fn learn_participants(&mut self) {
+    fn learn_participants(&mut self, session: &mut Session) {
         let d = self.sh.discovery();
         for (i, &id) in self.ids.iter().enumerate() {
             let writers = d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH)));
@@ -546,7 +536,7 @@ impl WorldNode {
                 self.participants.insert(*p, format!("/agent_{id}"));
             }
             match self.ready_from[i] {
-                Some(p) => self.roster.pin(i, p),
+                Some(p) => session.roster.pin(i, p),
                 None => warn!(
                     "/world: no READY sender known for /agent_{id}; the first u decides which process is /agent_{id}"
                 ),
@@ -567,12 +557,12 @@ impl WorldNode {
         Ok(())
     }
 
-    /// While running: agents whose process reported FAILED or left the DDS graph are lost.
-    fn notice_lost_agents(&mut self, w: &World) -> Result<(), Abort> {
-        let mut gone: Vec<(usize, String)> = self.poll_agent_status()?;
+    /// While running: the agents whose process reported FAILED or left the DDS graph, with why.
+    fn gone_agents(&mut self, session: &Session) -> Result<Vec<(usize, String)>, Abort> {
+        let mut gone: Vec<(usize, String)> = self.poll_agent_status(session)?;
         for lost in self.sh.lost_participants() {
             for i in 0..self.ids.len() {
-                if self.roster.has_controller(i, &lost.participant) {
+                if session.roster.has_controller(i, &lost.participant) {
                     gone.push((
                         i,
                         format!("its process left the DDS graph ({})", lost.reason),
@@ -580,42 +570,7 @@ impl WorldNode {
                 }
             }
         }
-        for (i, why) in gone {
-            self.lose(w, i, why)?;
-        }
-        Ok(())
-    }
-
-    /// Agent i is lost at the current tick: logged, reported in the summary, its body on the
-    /// fail-safe wrench until it rejoins. Every agent lost ends the run.
-    fn lose(&mut self, w: &World, i: usize, why: String) -> Result<(), Abort> {
-        if self.roster.lose(i, w.tick(), w.time(), why.clone()) {
-            error!(
-                "/world: /agent_{} LOST at tick {} (t = {:.2} s): {why}; its body is held on the fail-safe wrench (gravity compensation and damping) while the others go on",
-                self.ids[i],
-                w.tick(),
-                w.time()
-            );
-        }
-        if self.roster.active_count() == 0 {
-            return Err(Abort::Failed(format!(
-                "every agent is lost (the last: /agent_{}: {why})",
-                self.ids[i]
-            )));
-        }
-        Ok(())
-    }
-
-    /// Agent i's controller is back in the loop.
-    fn rejoin(&mut self, w: &World, i: usize, why: &str) {
-        if self.roster.rejoin(i, w.tick(), w.time(), why.to_string()) {
-            info!(
-                "/world: /agent_{} rejoined at tick {} (t = {:.2} s): {why}",
-                self.ids[i],
-                w.tick(),
-                w.time()
-            );
-        }
+        Ok(gone)
     }
 
     /// Logs a rejected wrench (the first 20, then every 1000th).
@@ -642,7 +597,7 @@ impl WorldNode {
 
     /// Start-up: wait until every agent is READY (it has discovered every endpoint it needs)
     /// and this node has discovered every endpoint it needs.
-    fn handshake(&mut self, timeout: Duration) -> Result<(), Abort> {
+    fn handshake(&mut self, session: &mut Session, timeout: Duration) -> Result<(), Abort> {
         self.publish_status(NodeStatus::STARTING, 0, nd::clock_status(self.mode));
         let t0 = Instant::now();
         let mut last_check = Instant::now() - Duration::from_secs(1);
@@ -651,7 +606,7 @@ impl WorldNode {
         loop {
             self.check_stop()?;
             self.sh.wait(Duration::from_millis(20))?;
-            self.poll_agent_status_or_abort()?;
+            self.poll_agent_status_or_abort(session)?;
             // Reading the discovery database copies every endpoint of every participant: often
             // at first, then less (33 processes polling it every 50 ms slowed start-up).
             let every = if t0.elapsed() < Duration::from_secs(2) {
@@ -665,7 +620,7 @@ impl WorldNode {
             last_check = Instant::now();
             let missing = self.handshake_missing(n);
             if missing.is_empty() {
-                self.learn_participants();
+                self.learn_participants(session);
                 self.sh.started();
                 info!(
                     "/world: every agent is READY and discovered after {:.2} s",
@@ -689,7 +644,7 @@ impl WorldNode {
 
     /// `start_delay`: after the handshake, waits this long before tick 0 (time for tools such
     /// as `ros2 topic echo` to discover the run), still watching the agents.
-    fn hold(&mut self, delay: Duration) -> Result<(), Abort> {
+    fn hold(&mut self, session: &Session, delay: Duration) -> Result<(), Abort> {
         if delay.is_zero() {
             return Ok(());
         }
@@ -700,7 +655,7 @@ impl WorldNode {
         let until = Instant::now() + delay;
         while Instant::now() < until {
             self.check_stop()?;
-            self.poll_agent_status_or_abort()?;
+            self.poll_agent_status_or_abort(session)?;
             self.check_lost("before tick 0")?;
             self.sh
                 .wait_until(until.min(Instant::now() + Duration::from_millis(50)))?;
@@ -747,7 +702,8 @@ impl WorldNode {
         missing
     }
 
-    fn publish_tick(&mut self, w: &World) -> Result<(), Abort> {
+    fn publish_tick(&mut self, session: &Session) -> Result<(), Abort> {
+        let w = &session.w;
         self.listeners.refresh(&self.sh, &self.tool_topics);
         let k = w.tick();
         let stamp = self.clock.stamp(k);
@@ -768,8 +724,8 @@ impl WorldNode {
                     k,
                     id,
                     &w.states()[i],
-                    self.roster.is_active(i),
-                    self.roster.controller(i),
+                    session.roster.is_active(i),
+                    session.roster.controller(i),
                 )
             })
             .collect();
@@ -824,13 +780,13 @@ impl WorldNode {
         Ok(())
     }
 
-    fn progress(&self, w: &World, t0: Instant, last: &mut Instant, force: bool) {
-        if !force && last.elapsed() < Duration::from_secs(1) {
+    fn progress(&mut self, w: &World, force: bool) {
+        if !force && self.last_progress.elapsed() < Duration::from_secs(1) {
             return;
         }
-        *last = Instant::now();
+        self.last_progress = Instant::now();
         let err = w.edge_errors().into_iter().fold(0.0, f64::max);
-        let rate = w.tick() as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        let rate = w.tick() as f64 / self.t0.elapsed().as_secs_f64().max(1e-9);
         eprintln!(
             "PROGRESS {} {} {:.3} {:.3e} {:.0}",
             w.tick(),
@@ -841,392 +797,108 @@ impl WorldNode {
         );
     }
 
-    /// Lockstep: publish tick k, wait for the u_i stamped with tick k of every active agent,
-    /// step, repeat. An active agent without a u within the timeout is lost: its body is held
-    /// on the fail-safe wrench and the run goes on; a valid u from it (or from a restarted
-    /// process with its id) brings it back.
-    fn lockstep(
-        &mut self,
-        w: &mut World,
-        tick_timeout: Duration,
-        startup_timeout: Duration,
-    ) -> Result<(), Abort> {
-        let n = self.ids.len();
+    /// The run: wrench samples judged by the roster into the protocol, lost agents noticed, the
+    /// protocol's actions out, until every tick is stepped.
+    fn drive(&mut self, session: &mut Session, p: &mut Protocol) -> Result<(), Abort> {
         self.publish_status(NodeStatus::RUNNING, 0, nd::clock_status(self.mode));
         self.listeners.start(self.tool_topics.len());
-        let t0 = Instant::now();
-        let mut last_progress = Instant::now();
-        // Per agent: None = nothing yet, Some(Some(u)) valid, Some(None) unusable.
-        let mut u: Vec<Option<Option<Vector6<f64>>>> = vec![None; n];
-        let mut revived = vec![false; n];
-        let mut last_scan = Instant::now();
-        let max_rate = self.sh.params.f64("max_rate");
-        let half = w.scenario().ticks() / 2;
-        let mut half_at = None;
+        self.t0 = Instant::now();
         loop {
-            let k = w.tick();
-            if max_rate > 0.0 {
-                // `max_rate`: hold tick k until k / max_rate seconds after tick 0.
-                let due = t0 + Duration::from_secs_f64(k as f64 / max_rate);
-                while Instant::now() < due {
-                    self.check_stop()?;
-                    self.sh.wait_until(due)?;
-                }
+            self.check_stop()?;
+            if p.listening() {
+                self.take_wrenches(session, p)?;
             }
-            let mut lap = Instant::now();
-            self.publish_tick(w)?;
-            self.phases.lap(0, &mut lap);
-            if k == half {
-                half_at = Some(lap);
+            if let Some(rec) = &self.rec {
+                rec.drain_terms();
             }
-            self.progress(w, t0, &mut last_progress, false);
-            if w.done() {
-                self.second_half = half_at.map(|h: Instant| (k - half, h.elapsed().as_secs_f64()));
-                self.progress(w, t0, &mut last_progress, true);
-                return Ok(());
-            }
-            // The first tick also covers the agents' last discovery steps.
-            // One second more than the agents wait for each other's terms: when an agent is lost
-            // the others go on without its terms first, and then the world stops waiting for it.
-            let timeout = if k == 0 {
-                startup_timeout
+            if p.before_first_step() {
+                self.poll_agent_status_or_abort(session)?;
+                self.check_lost("before the first tick")?;
             } else {
-                tick_timeout
-            } + Duration::from_secs(1);
-            let sent = Instant::now();
-            let mut sent_at = sent;
-            let deadline = sent + timeout;
-            u.iter_mut().for_each(|x| *x = None);
-            revived.iter_mut().for_each(|x| *x = false);
-            if last_scan.elapsed() > Duration::from_secs(2) {
-                last_scan = Instant::now();
-                self.scan_for_duplicates(k);
-            }
-            loop {
-                self.check_stop()?;
-                self.take_wrenches(
-                    w,
-                    |_| k..=k,
-                    |i, offer, _| match offer {
-                        Offer::Accept(x) | Offer::Adopt(x) => u[i] = Some(Some(x)),
-                        Offer::Unusable(_) => u[i] = Some(None),
-                        Offer::Revive => revived[i] = true,
-                        Offer::Dropped(_) | Offer::Repeat => {}
-                    },
-                )?;
-                if let Some(rec) = &self.rec {
-                    rec.drain_terms();
-                }
-                let waiting = (0..n).any(|i| self.roster.is_active(i) && u[i].is_none());
-                if !waiting {
-                    break;
-                }
-                self.notice_lost_agents(w)?;
-                if Instant::now() >= deadline {
-                    for (i, ui) in u.iter().enumerate() {
-                        if self.roster.is_active(i) && ui.is_none() {
-                            let why = format!(
-                                "no u for tick {k} within {:.1} s (process lost or stuck)",
-                                timeout.as_secs_f64()
-                            );
-                            self.lose(w, i, why)?;
-                        }
-                    }
-                    break;
-                }
-                let next = self.resend_states_due(&mut sent_at)?;
-                self.sh.wait_until(
-                    deadline
-                        .min(next)
-                        .min(Instant::now() + Duration::from_millis(100)),
-                )?;
-            }
-            if sent_at == sent {
-                self.resend.note_cycle(sent.elapsed());
-            }
-            self.phases.lap(1, &mut lap);
-            for (i, x) in u.iter().enumerate() {
-                if matches!(x, Some(Some(_))) && !self.roster.is_active(i) {
-                    self.rejoin(w, i, &format!("a valid u for tick {k} arrived"));
-                } else if revived[i] && !self.roster.is_active(i) {
-                    self.rejoin(
-                        w,
-                        i,
-                        &format!(
-                            "a process answers again (a late u); in the loop from tick {}",
-                            k + 1
-                        ),
-                    );
+                for (i, why) in self.gone_agents(session)? {
+                    p.on_gone(i, why);
                 }
             }
-            let uu: Vec<Vector6<f64>> = (0..n)
-                .map(|i| match u[i] {
-                    Some(Some(x)) => x,
-                    _ => self.fail_safe(w, i),
-                })
-                .collect();
-            w.step(&uu).map_err(|e| anyhow!("{e}"))?;
-            self.phases.lap(2, &mut lap);
-        }
-    }
-
-    /// Sends the tick's `/world/states` again once [`nd::Resend::after`] has passed since
-    /// `sent_at` (then reset): an agent that lost it gets it now, and one that has answered
-    /// the tick sends its u again (its u may be what was lost). Returns when the next is due.
-    fn resend_states_due(&mut self, sent_at: &mut Instant) -> Result<Instant, Abort> {
-        if sent_at.elapsed() >= self.resend.after() {
-            if let Some(m) = &self.last_states {
-                self.states_pub.publish(m.clone())?;
-                self.states_resent += 1;
-            }
-            *sent_at = Instant::now();
-        }
-        Ok(*sent_at + self.resend.after())
-    }
-
-    /// Looks in the DDS graph for a second live process writing an active agent's wrench topic
-    /// (a second agent_node with the same id that holds back, or a rogue that has not sent yet).
-    fn scan_for_duplicates(&mut self, k: u64) {
-        let d = self.sh.discovery();
-        for (i, &id) in self.ids.iter().enumerate() {
-            if !self.roster.is_active(i) || self.roster.controller(i) == GuidPrefix::default() {
-                continue;
-            }
-            for p in d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH))) {
-                if !self.sh.is_gone(&p) {
-                    self.roster.note_other_writer(i, p, k);
+            match p.advance(session, Instant::now(), self)? {
+                Status::Done => {
+                    self.progress(&session.w, true);
+                    return Ok(());
+                }
+                Status::Running { wake } => {
+                    self.sh.wait_until(wake)?;
                 }
             }
         }
-        self.report_claims();
     }
 
-    /// Names each process the roster found claiming an agent beside its controller, once.
-    fn report_claims(&mut self) {
-        for (i, p) in self.roster.take_new_claims() {
-            error!(
-                "/world: two processes claim /agent_{}: participant {} writes its wrench topic beside its controller {}; only the controller's u is used (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
-                self.ids[i],
-                ros_shell::hex(&p),
-                ros_shell::hex(&self.roster.controller(i)),
-                self.sh.domain_id()
-            );
-        }
-    }
-
-    /// The fail-safe wrench for body i (gravity compensation and damping: it brakes and
-    /// hovers), counted.
-    fn fail_safe(&mut self, w: &World, i: usize) -> Vector6<f64> {
-        self.roster.count_fail_safe(i);
-        control::fail_safe(&self.s, self.ids[i], &w.states()[i])
-    }
-
-    /// Reads every wrench topic and judges each sample with the roster; `want(i)` is the range
-    /// of ticks usable for agent i now. Rejections are counted and logged; `use_offer` gets
-    /// the verdicts.
-    fn take_wrenches(
-        &mut self,
-        w: &World,
-        want: impl Fn(usize) -> std::ops::RangeInclusive<u64>,
-        mut use_offer: impl FnMut(usize, Offer, u64),
-    ) -> Result<(), Abort> {
-        let k = w.tick();
-        for i in 0..self.ids.len() {
+    /// Reads every wrench topic and judges each sample with the roster against the ticks the
+    /// protocol can use now; rejections are counted and logged, the verdicts go to the protocol.
+    fn take_wrenches(&mut self, session: &mut Session, p: &mut Protocol) -> Result<(), Abort> {
+        let k = session.w.tick();
+        let want = p.wants(session);
+        for (i, want) in want.into_iter().enumerate() {
             for (m, writer) in self.wrench_subs[i].take_all_from()? {
                 let tick = self.clock.tick_of(m.header.stamp);
-                let offer = self
-                    .roster
-                    .offer(i, writer, tick, want(i), nd::wrench_of(&m), k);
+                let offer =
+                    session
+                        .roster
+                        .offer(i, writer, tick, want.clone(), nd::wrench_of(&m), k);
                 // The recording holds each u once: not the copies an agent sends again.
                 if let Some(rec) = self.rec.as_ref().filter(|_| offer != Offer::Repeat) {
                     rec.wrench(i, &m);
                 }
                 self.log_reject(i, &offer, k);
-                use_offer(i, offer, tick.unwrap_or(0));
+                p.on_offer(session, i, offer, tick.unwrap_or(0), Instant::now());
             }
         }
-        self.report_claims();
+        self.report_claims(session);
         Ok(())
     }
 
-    /// Realtime: wait for one u from every agent, then step on the wall clock every control
-    /// period holding the newest u_i of each agent (for at most `max_u_age` ticks, then the
-    /// fail-safe wrench). An agent without a new u for `tick_timeout` is lost (its body stays
-    /// on the fail-safe wrench) until a valid u comes again. When the world itself falls behind
-    /// by more than a period it slips the clock instead of stepping a burst of ticks with no
-    /// new inputs.
-    fn realtime(
-        &mut self,
-        w: &mut World,
-        tick_timeout: Duration,
-        startup_timeout: Duration,
-        max_u_age: u64,
-    ) -> Result<(), Abort> {
-        let n = self.ids.len();
-        self.publish_status(NodeStatus::RUNNING, 0, nd::clock_status(self.mode));
-        self.listeners.start(self.tool_topics.len());
-        self.publish_tick(w)?;
-        let mut u: Vec<Option<(u64, Vector6<f64>)>> = vec![None; n];
-        let mut last_new: Vec<Instant> = vec![Instant::now(); n];
-        // Wait for a first u from everyone; tick 0's states go again while it does not come
-        // (a lost state or u: the loop reads both best-effort).
-        let deadline = Instant::now() + startup_timeout;
-        let mut sent_at = Instant::now();
-        loop {
-            self.check_stop()?;
-            self.take_latest(w, &mut u, &mut last_new)?;
-            if u.iter().all(Option::is_some) {
-                break;
-            }
-            self.resend_states_due(&mut sent_at)?;
-            self.poll_agent_status_or_abort()?;
-            self.check_lost("before the first tick")?;
-            if Instant::now() >= deadline {
-                let missing: Vec<String> = self
-                    .ids
-                    .iter()
-                    .zip(&u)
-                    .filter(|(_, x)| x.is_none())
-                    .map(|(id, _)| format!("/agent_{id}"))
-                    .collect();
-                return Err(Abort::Failed(format!(
-                    "realtime start: no u from {} within {:.1} s",
-                    missing.join(", "),
-                    startup_timeout.as_secs_f64()
-                )));
-            }
-            self.sh.wait(Duration::from_millis(50))?;
-        }
-        let period = Duration::from_nanos(self.clock.period_ns);
-        let t0 = Instant::now();
-        let mut last_progress = Instant::now();
-        let mut slips = 0u64;
-        let mut slipped = Duration::ZERO;
-        let mut late_ticks = vec![0u64; n];
-        let mut deadline = Instant::now() + period;
-        while !w.done() {
-            let k = w.tick();
-            let mut lap = Instant::now();
-            loop {
-                self.check_stop()?;
-                self.take_latest(w, &mut u, &mut last_new)?;
-                if Instant::now() >= deadline {
-                    break;
-                }
-                self.sh.wait_until(deadline)?;
-            }
-            self.phases.lap(1, &mut lap);
-            self.notice_lost_agents(w)?;
-            if k.is_multiple_of(200) {
-                self.scan_for_duplicates(k);
-            }
-            for (i, t) in last_new.iter().enumerate() {
-                if self.roster.is_active(i) && t.elapsed() > tick_timeout {
-                    let why = format!(
-                        "no new u for {:.1} s (process lost or stuck)",
-                        t.elapsed().as_secs_f64()
-                    );
-                    self.lose(w, i, why)?;
-                }
-            }
-            let uu: Vec<Vector6<f64>> = (0..n)
-                .map(|i| match u[i] {
-                    Some((tick, ui))
-                        if self.roster.is_active(i) && k.saturating_sub(tick) <= max_u_age =>
-                    {
-                        ui
-                    }
-                    _ => {
-                        if self.roster.is_active(i) {
-                            late_ticks[i] += 1;
-                        }
-                        self.fail_safe(w, i)
-                    }
-                })
-                .collect();
-            w.step(&uu).map_err(|e| anyhow!("{e}"))?;
-            self.phases.lap(2, &mut lap);
-            self.publish_tick(w)?;
-            self.phases.lap(0, &mut lap);
-            deadline += period;
-            let now = Instant::now();
-            if now > deadline {
-                // Behind the wall clock: slip rather than catch up in a burst.
-                slips += 1;
-                slipped += now - deadline;
-                deadline = now + period;
-            }
-            self.progress(w, t0, &mut last_progress, false);
-        }
-        self.progress(w, t0, &mut last_progress, true);
-        info!(
-            "/world: realtime: the world slipped {slips} times ({:.3} s in all) behind the wall clock",
-            slipped.as_secs_f64()
-        );
-        for (i, c) in late_ticks.iter().enumerate() {
-            if *c > 0 {
-                warn!(
-                    "/world: realtime: /agent_{} was more than {max_u_age} ticks late on {c} ticks (fail-safe wrench applied)",
-                    self.ids[i]
-                );
-            }
-        }
-        Ok(())
-    }
-
-    /// Realtime: keeps the newest valid u of each agent (by tick, never ahead of the world);
-    /// a valid u from a lost agent brings it back.
-    fn take_latest(
-        &mut self,
-        w: &World,
-        u: &mut [Option<(u64, Vector6<f64>)>],
-        last_new: &mut [Instant],
-    ) -> Result<(), Abort> {
-        if let Some(rec) = &self.rec {
-            rec.drain_terms();
-        }
-        let k = w.tick();
-        let newest: Vec<u64> = u.iter().map(|x| x.map_or(0, |(t, _)| t)).collect();
-        let mut fresh = Vec::new();
-        let mut revived = Vec::new();
-        self.take_wrenches(
-            w,
-            |i| newest[i]..=k,
-            |i, offer, tick| match offer {
-                Offer::Accept(x) | Offer::Adopt(x) => fresh.push((i, tick, x)),
-                Offer::Revive => revived.push(i),
-                _ => {}
-            },
-        )?;
-        for i in revived {
-            last_new[i] = Instant::now();
-            self.rejoin(w, i, "a process answers again (a late u)");
-        }
-        for (i, tick, x) in fresh {
-            if u[i].is_some_and(|(t, _)| t > tick) {
+    /// Looks in the DDS graph for a second live process writing an active agent's wrench topic
+    /// (a second agent_node with the same id that holds back, or a rogue that has not sent yet).
+    fn scan_for_duplicates(&mut self, session: &mut Session) {
+        let k = session.w.tick();
+        let d = self.sh.discovery();
+        for (i, &id) in self.ids.iter().enumerate() {
+            if !session.roster.is_active(i) || session.roster.controller(i) == GuidPrefix::default()
+            {
                 continue;
             }
-            u[i] = Some((tick, x));
-            last_new[i] = Instant::now();
-            if !self.roster.is_active(i) {
-                self.rejoin(w, i, "a valid u arrived");
+            for p in d.writer_participants(&self.sh.resolve(&agent_topic(id, names::WRENCH))) {
+                if !self.sh.is_gone(&p) {
+                    session.roster.note_other_writer(i, p, k);
+                }
             }
         }
-        Ok(())
+        self.report_claims(session);
+    }
+
+    /// Names each process the roster found claiming an agent beside its controller, once.
+    fn report_claims(&mut self, session: &mut Session) {
+        for (i, p) in session.roster.take_new_claims() {
+            error!(
+                "/world: two processes claim /agent_{}: participant {} writes its wrench topic beside its controller {}; only the controller's u is used (a second agent_node with the same id, a rogue publisher, or another run on ROS domain {})",
+                self.ids[i],
+                ros_shell::hex(&p),
+                ros_shell::hex(&session.roster.controller(i)),
+                self.sh.domain_id()
+            );
+        }
     }
 
     /// Announces the end and gives the agents a moment to read it (they exit on DONE/FAILED),
     /// so that the reliable status sample is delivered before this participant goes away.
-    fn finish(&mut self, tick: u64, state: u8, message: String) {
+    fn finish(&mut self, session: &Session, tick: u64, state: u8, message: String) {
         self.publish_status(state, tick, message);
         let deadline = Instant::now() + Duration::from_secs(3);
         while Instant::now() < deadline {
             let _ = self.sh.wait(Duration::from_millis(20));
-            let _ = self.poll_agent_status();
+            let _ = self.poll_agent_status(session);
             let d = self.sh.discovery();
             // Done when every agent has said goodbye or has left the graph.
             let all_gone = self.ids.iter().enumerate().all(|(i, &id)| {
-                let ended = !self.roster.is_active(i)
+                let ended = !session.roster.is_active(i)
                     || self.agent_status[i].as_ref().is_some_and(|s| {
                         s.state == NodeStatus::DONE || s.state == NodeStatus::FAILED
                     });
@@ -1236,5 +908,23 @@ impl WorldNode {
                 break;
             }
         }
+    }
+}
+
+impl Outbox for WorldNode {
+    fn act(&mut self, a: Action, session: &mut Session) -> Result<(), Abort> {
+        match a {
+            Action::Publish => {
+                self.publish_tick(session)?;
+                self.progress(&session.w, false);
+            }
+            Action::StatesAgain => {
+                if let Some(m) = &self.last_states {
+                    self.states_pub.publish(m.clone())?;
+                }
+            }
+            Action::ScanDuplicates => self.scan_for_duplicates(session),
+        }
+        Ok(())
     }
 }
