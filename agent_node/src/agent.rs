@@ -13,7 +13,7 @@ use formation_core::{AgentId, Scenario};
 use formation_msgs::formation_msgs::{AgentState as StateMsg, GradientTerms};
 use log::{info, warn};
 use nalgebra::Vector6;
-use ros_shell::node as nd;
+use ros_shell::convert as cv;
 use ros_shell::stats::Phases;
 use ros_shell::{hex, GuidPrefix, TickClock};
 use std::collections::BTreeSet;
@@ -113,7 +113,7 @@ impl Agent {
     /// Tick k from its complete states (`st` in `s.agents` order): my terms and who gets them,
     /// from one set of observations (terms, audience, senders and contacts agree).
     pub fn start(&mut self, k: u64, st: &[StateMsg]) -> Started {
-        let obs: Vec<Observation> = st.iter().map(nd::observation_of).collect();
+        let obs: Vec<Observation> = st.iter().map(cv::observation_of).collect();
         let (own, failed) = self.terms(k, st, &obs);
         let to = exchange::audience(&self.s, self.idx, &obs)
             .into_iter()
@@ -121,7 +121,7 @@ impl Agent {
                 let target = self.ids[t];
                 let mine: Vec<GradientTerm> =
                     own.iter().filter(|x| x.target == target).copied().collect();
-                (t, nd::terms_msg(&self.clock, k, self.me, &mine))
+                (t, cv::terms_msg(&self.clock, k, self.me, &mine))
             })
             .collect();
         let senders = exchange::senders_to(&self.s, self.idx, &obs)
@@ -130,7 +130,7 @@ impl Agent {
             .map(|j| self.ids[j])
             .collect();
         Started {
-            all: nd::terms_msg(&self.clock, k, self.me, &own),
+            all: cv::terms_msg(&self.clock, k, self.me, &own),
             contacts: exchange::contacts(&self.s, self.idx, &obs),
             own,
             failed,
@@ -143,7 +143,7 @@ impl Agent {
     /// potential that is undefined, gives the fail-safe wrench (no terms).
     fn terms(&mut self, k: u64, st: &[StateMsg], obs: &[Observation]) -> (Vec<GradientTerm>, bool) {
         let err = if inbox::all_finite(st) {
-            let own = nd::state_of(&st[self.idx]);
+            let own = cv::state_of(&st[self.idx]);
             let (terms, err) = control::agent_terms(&self.s, self.me, &own.x, obs);
             match err {
                 None => return (terms, false),
@@ -177,9 +177,9 @@ impl Agent {
         let Some(own_msg) = states[self.idx] else {
             return Vector6::zeros();
         };
-        let own = nd::state_of(own_msg);
+        let own = cv::state_of(own_msg);
         let params = &self.s.agents[self.idx];
-        let grad = (!failed && nd::state_is_finite(own_msg)).then(|| {
+        let grad = (!failed && cv::state_is_finite(own_msg)).then(|| {
             terms.retain(|t| t.target == self.me);
             let own_term = terms
                 .iter()
@@ -195,7 +195,7 @@ impl Agent {
         let obs: Vec<Observation> = states
             .iter()
             .flatten()
-            .map(|m| nd::observation_of(m))
+            .map(|m| cv::observation_of(m))
             .collect();
         let neighbours: Vec<Neighbour<'_>> = control::sensed(params, &own.x, &obs)
             .iter()
@@ -204,7 +204,7 @@ impl Agent {
                 states[j].map(|m| Neighbour {
                     params: &self.s.agents[j],
                     limits: self.limits[j],
-                    state: nd::state_of(m),
+                    state: cv::state_of(m),
                 })
             })
             .collect();

@@ -120,13 +120,13 @@ impl Inbox {
             self.counters.non_finite_terms += 1;
             return None;
         }
-        Some(ros_shell::node::terms_for(m, me).collect())
+        Some(ros_shell::convert::terms_for(m, me).collect())
     }
 }
 
 /// Whether every number of every state is finite.
 pub fn all_finite(states: &[StateMsg]) -> bool {
-    states.iter().all(ros_shell::node::state_is_finite)
+    states.iter().all(ros_shell::convert::state_is_finite)
 }
 
 #[cfg(test)]

@@ -22,11 +22,12 @@ use formation_msgs::formation_msgs::{
 use formation_msgs::geometry_msgs::WrenchStamped;
 use log::{debug, error, info, warn};
 use protocol::{Abort, Action, Outbox, Protocol, Timeouts};
+use ros_shell::convert as cv;
 use ros_shell::names::{self, agent_topic};
-use ros_shell::node::{self as nd, exit, ClockMode};
+use ros_shell::node::{self as nd, ClockMode, NodeArgs};
+use ros_shell::process::exit;
 use ros_shell::ros_args::RosArgs;
 use ros_shell::{qos, Pub, Shell, Sub, TickClock};
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 mod agent;
@@ -40,31 +41,15 @@ mod protocol;
     about = "One agent of the distributed formation run (ROS 2 node /agent_<id>)"
 )]
 struct Args {
-    /// Scenario file (YAML); the same file the world runs.
-    #[arg(long)]
-    scenario: PathBuf,
+    #[command(flatten)]
+    node: NodeArgs,
     /// This agent's id in the scenario.
     #[arg(long)]
     id: AgentId,
-    /// lockstep | realtime (must match the world's).
-    #[arg(long, default_value = "lockstep")]
-    clock: ClockMode,
-    /// DDS domain (default: ROS_DOMAIN_ID, else 0).
-    #[arg(long)]
-    domain: Option<u16>,
-    /// Seconds to wait at start-up for every endpoint this agent needs to be discovered.
-    #[arg(long, default_value = "60", value_parser = nd::seconds)]
-    startup_timeout: Duration,
-    /// Seconds without the awaited gradient terms of another agent before it counts as lost.
-    #[arg(long, default_value = "10", value_parser = nd::seconds)]
-    tick_timeout: Duration,
     /// Realtime: another agent's gradient terms older than this many ticks (relative to the
     /// state this agent computes from) are left out of the sum.
     #[arg(long, default_value_t = 5)]
     max_terms_age: u64,
-    /// Run a scenario that fails validation.
-    #[arg(long)]
-    allow_infeasible: bool,
     /// Testing only: corrupt one outgoing message, `KIND@TICK` with KIND one of nan-u, inf-u,
     /// huge-u (u_i times 1e12), nan-terms, or kill (SIGKILL itself when the states of TICK are
     /// in) (repeatable). Shows what the others do about it.
@@ -180,7 +165,7 @@ struct Wire {
 
 fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     let bad = |e: anyhow::Error| Abort::BadInput(format!("{e:#}"));
-    let s = nd::load_scenario(&args.scenario, args.allow_infeasible).map_err(bad)?;
+    let s = args.node.load().map_err(bad)?;
     let Some(idx) = s.index_of(args.id) else {
         let ids: Vec<String> = s.agents.iter().map(|a| a.id.to_string()).collect();
         return Err(Abort::BadInput(format!(
@@ -191,10 +176,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
         )));
     };
     let clock = TickClock::new(s.control_period).map_err(bad)?;
-    let domain = match args.domain {
-        Some(d) => d,
-        None => ros_shell::domain_id_from_env().map_err(bad)?,
-    };
+    let domain = args.node.domain().map_err(bad)?;
     // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
     let params = params::agent_params(args, &s, idx, domain, &ros).map_err(bad)?;
     let timeouts = Timeouts {
@@ -203,7 +185,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     };
     let max_terms_age = params.i64("max_terms_age") as u64;
     let sh = Shell::with_ros_args(&names::agent_node(args.id), domain, ros, Some(params))?;
-    let mut wire = Wire::new(sh, &s, clock, args.clock, idx)?;
+    let mut wire = Wire::new(sh, &s, clock, args.node.clock, idx)?;
     wire.faults = args.inject_fault.clone();
     let mut a = Agent::new(
         s,
@@ -358,7 +340,7 @@ impl Wire {
     }
 
     fn publish_status(&self, state: u8, tick: u64, message: impl Into<String>) {
-        let m = nd::status_msg(&self.clock, &self.name, self.me, state, tick, message);
+        let m = cv::status_msg(&self.clock, &self.name, self.me, state, tick, message);
         if let Err(e) = self.status_pub.publish(m) {
             warn!("{e:#}");
         }
@@ -383,7 +365,7 @@ impl Wire {
                 NodeStatus::DONE => return Ok(Some(End::Done)),
                 NodeStatus::FAILED => return Ok(Some(End::WorldFailed(m.message))),
                 NodeStatus::STARTING | NodeStatus::RUNNING => {
-                    if let Some(mode) = nd::clock_of_status(&m) {
+                    if let Some(mode) = cv::clock_of_status(&m) {
                         if mode != self.mode.as_str() {
                             return Err(Abort::Failed(format!(
                                 "the world runs clock {mode}, this agent was started with --clock {}",
@@ -496,7 +478,7 @@ impl Wire {
             return;
         }
         self.report_sent = true;
-        let m = nd::safety_report_msg(&self.clock, self.me, a.answered, &a.safety);
+        let m = cv::safety_report_msg(&self.clock, self.me, a.answered, &a.safety);
         let Some(publisher) = &self.safety_pub else {
             warn!(
                 "{}: safety report not sent: no publisher (start-up did not finish)",
@@ -587,7 +569,7 @@ impl Wire {
             warn!("{}: tick {k}: injecting a corrupt u ({bad})", self.name);
             u[0] = bad;
         }
-        let m = nd::wrench_msg(&self.clock, k, &u);
+        let m = cv::wrench_msg(&self.clock, k, &u);
         self.wrench_pub.publish(m.clone())?;
         self.last_u = Some(m);
         Ok(())

@@ -21,7 +21,7 @@ pub fn agent_params(
     let a = &s.agents[idx];
     let fqn = ros.fully_qualified_name(&ros_shell::names::agent_node(a.id));
     let mut p = ParamStore::new(&fqn);
-    nd::declare_common_params(&mut p, &args.scenario, s, args.clock, domain);
+    nd::declare_common_params(&mut p, &args.node.scenario, s, args.node.clock, domain);
     let mut neighbors: Vec<i64> = s.edges_of(a.id).map(|(j, _)| j as i64).collect();
     neighbors.sort_unstable();
     neighbors.dedup();
@@ -54,12 +54,12 @@ pub fn agent_params(
     }
     p.declare(timeout_param(
         "startup_timeout",
-        args.startup_timeout,
+        args.node.startup_timeout,
         "Seconds to wait at start-up for every endpoint this agent needs (--startup-timeout)",
     ));
     p.declare(timeout_param(
         "tick_timeout",
-        args.tick_timeout,
+        args.node.tick_timeout,
         "Seconds without another agent's awaited terms before it counts as lost (--tick-timeout)",
     ));
     p.declare(

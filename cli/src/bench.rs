@@ -237,17 +237,13 @@ pub fn run(a: BenchArgs) -> Result<i32> {
 
     let mut cases = Vec::new();
     if !a.no_paper {
-        match crate::load_scenario(&a.paper, false)? {
-            Some(paper) => {
-                let short = truncated(&paper, a.paper_ticks.unwrap_or(paper.ticks()));
-                cases.push(Case {
-                    name: "paper".into(),
-                    full: paper,
-                    short,
-                });
-            }
-            None => bail!("{} is invalid", a.paper.display()),
-        }
+        let paper = crate::load_scenario(&a.paper, false)?;
+        let short = truncated(&paper, a.paper_ticks.unwrap_or(paper.ticks()));
+        cases.push(Case {
+            name: "paper".into(),
+            full: paper,
+            short,
+        });
     }
     for &n in &a.agents {
         if n == 0 {

@@ -331,9 +331,7 @@ impl Progress {
 
 /// Runs the distributed system; returns the process exit code.
 pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
-    let Some(s) = crate::load_scenario(&args.scenario, args.allow_infeasible)? else {
-        return Ok(2);
-    };
+    let s = crate::load_scenario(&args.scenario, args.allow_infeasible)?;
     let domain = match args.domain {
         Some(d) => d,
         None => match std::env::var("ROS_DOMAIN_ID") {

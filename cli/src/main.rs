@@ -9,11 +9,11 @@ mod launch;
 mod plot;
 mod progress;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use formation_core::run::{ClockMode, Mode, RunMeta};
 use formation_core::summary::Summary;
-use formation_core::{sim, validate, Scenario};
+use formation_core::{sim, Scenario};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -100,30 +100,22 @@ fn main() -> ExitCode {
     }
 }
 
-/// Reads and validates a scenario; prints the report. `Ok(None)` when it has errors.
-pub fn load_scenario(path: &Path, allow_invalid: bool) -> Result<Option<Scenario>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
-    let origin = path.display().to_string();
-    let (scenario, report) = validate::load(&text, &origin)?;
+/// Reads and validates a scenario and prints its findings; an invalid one is an error unless
+/// `allow_invalid` (then a warning says it runs anyway).
+pub fn load_scenario(path: &Path, allow_invalid: bool) -> Result<Scenario> {
+    let (scenario, report) = ros_shell::process::load_scenario(path, allow_invalid)?;
+    let origin = path.display();
     if !report.findings.is_empty() {
         eprintln!("{origin}:\n{report}");
     }
     if !report.is_ok() {
-        if allow_invalid {
-            eprintln!("warning: {origin} is invalid; running it anyway (--allow-infeasible)");
-        } else {
-            eprintln!("{origin}: invalid scenario (run with --allow-infeasible to run it anyway)");
-            return Ok(None);
-        }
+        eprintln!("warning: {origin} is invalid; running it anyway (--allow-infeasible)");
     }
-    Ok(Some(scenario))
+    Ok(scenario)
 }
 
 fn check(path: &Path) -> Result<i32> {
-    let Some(s) = load_scenario(path, false)? else {
-        return Ok(2);
-    };
+    let s = load_scenario(path, false)?;
     println!("{}: OK, {s}", path.display());
     if let Some(d) = &s.description {
         println!("{}", d.trim());
@@ -132,9 +124,7 @@ fn check(path: &Path) -> Result<i32> {
 }
 
 fn simulate(a: SimulateArgs) -> Result<i32> {
-    let Some(mut s) = load_scenario(&a.scenario, a.allow_infeasible)? else {
-        return Ok(2);
-    };
+    let mut s = load_scenario(&a.scenario, a.allow_infeasible)?;
     if a.no_agent_barrier {
         s.barriers.agent = false;
         eprintln!("warning: inter-agent collision barriers are OFF (ablation study)");
@@ -142,8 +132,6 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
     if let Some(law) = a.law {
         s.law = law;
     }
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create output folder {}", a.out.display()))?;
     let start = Instant::now();
     let mut bar = progress::RunProgress::new(s.ticks(), a.quiet);
     let on_tick = |w: &formation_core::World| {
@@ -178,14 +166,11 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
         },
     );
     summary.safety = Some(log.summary(&s));
-    write_file(&a.out.join("summary.json"), &summary.to_json_pretty())?;
-    write_file(&a.out.join("scenario.yaml"), &s.to_yaml())?;
-    write_file(&a.out.join("trajectory.csv"), &w.trajectory_csv())?;
-    write_file(&a.out.join("safety.csv"), &log.csv(&s))?;
+    ros_shell::process::write_run_folder(&a.out, &s, &w, &log, &summary)?;
     if !a.quiet {
         println!("{}", summary.table());
         println!(
-            "wrote {0}/summary.json, {0}/trajectory.csv, {0}/safety.csv and {0}/scenario.yaml",
+            "wrote {0}/summary.json, {0}/summary.txt, {0}/trajectory.csv, {0}/safety.csv and {0}/scenario.yaml",
             a.out.display()
         );
         if let Some((path, stats)) = &recorded {
@@ -194,8 +179,4 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
     }
     plot::after_run(&a.out, a.quiet);
     Ok(if summary.all_specs_held { 0 } else { 1 })
-}
-
-fn write_file(path: &Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }

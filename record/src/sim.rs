@@ -21,7 +21,7 @@ use formation_core::control;
 use formation_core::safety_log::SafetyLog;
 use formation_core::{sim, Scenario, World};
 use formation_msgs::rosgraph_msgs::Clock;
-use ros_shell::node as nd;
+use ros_shell::convert as cv;
 use ros_shell::TickClock;
 use std::collections::BTreeMap;
 
@@ -59,7 +59,7 @@ pub fn record_world_tick(
         let st = &w.states()[i];
         rec.write(
             &topics.state[i],
-            &nd::state_msg(clock, k, a.id, st, true, [0; 12]),
+            &cv::state_msg(clock, k, a.id, st, true, [0; 12]),
             stamp,
         )?;
         let x: [f64; 6] = st.x.into();
@@ -99,13 +99,13 @@ pub fn simulate(
             let (terms, _undefined) = control::agent_terms(s, a.id, &w.states()[j].x, &obs);
             rec.write(
                 &topics.terms[j],
-                &nd::terms_msg(&clock, k, a.id, &terms),
+                &cv::terms_msg(&clock, k, a.id, &terms),
                 stamp,
             )?;
         }
         let c = agents.controls(&w);
         for (i, ui) in c.u.iter().enumerate() {
-            rec.write(&topics.wrench[i], &nd::wrench_msg(&clock, k, ui), stamp)?;
+            rec.write(&topics.wrench[i], &cv::wrench_msg(&clock, k, ui), stamp)?;
         }
         w.step_with(&c.u, &c.potentials)
             .map_err(|e| anyhow!("{e}"))?;

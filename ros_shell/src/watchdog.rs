@@ -92,7 +92,7 @@ pub fn arm(stall: Duration, period: Duration, on_stall: fn(Duration)) {
 }
 
 /// What a stuck node does: says why on its log and exits with
-/// [`crate::node::exit::RUN_FAILED`] (the main thread cannot be unwound from inside a
+/// [`crate::process::exit::RUN_FAILED`] (the main thread cannot be unwound from inside a
 /// deadlock).
 pub fn exit_stuck(since: Duration) {
     let msg = format!(
@@ -100,7 +100,7 @@ pub fn exit_stuck(since: Duration) {
         since.as_secs_f64()
     );
     log::error!("{msg}");
-    std::process::exit(crate::node::exit::RUN_FAILED);
+    std::process::exit(crate::process::exit::RUN_FAILED);
 }
 
 #[cfg(test)]

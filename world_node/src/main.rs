@@ -27,9 +27,11 @@ use formation_msgs::nav_msgs::Odometry;
 use formation_msgs::rosgraph_msgs::Clock;
 use log::{error, info, warn};
 use protocol::{Abort, Action, Outbox, Protocol, Session, Status, Timeouts};
+use ros_shell::convert as cv;
 use ros_shell::names::{self, agent_topic};
-use ros_shell::node::{self as nd, exit, ClockMode};
+use ros_shell::node::{self as nd, ClockMode, NodeArgs};
 use ros_shell::params::ParamStore;
+use ros_shell::process::{self, exit};
 use ros_shell::ros_args::RosArgs;
 use ros_shell::{hex, qos, GuidPrefix, Pub, Shell, Sub, TickClock};
 use roster::{Offer, Roster};
@@ -49,33 +51,17 @@ mod viz;
     about = "The world of the distributed formation run (ROS 2 node /world)"
 )]
 struct Args {
-    /// Scenario file (YAML).
-    #[arg(long)]
-    scenario: PathBuf,
-    /// Output folder for summary.json, summary.txt and trajectory.csv (created if missing).
+    #[command(flatten)]
+    node: NodeArgs,
+    /// Output folder for the run (summary.json, summary.txt, trajectory.csv, safety.csv,
+    /// scenario.yaml; created if missing).
     #[arg(long)]
     out: PathBuf,
-    /// lockstep | realtime
-    #[arg(long, default_value = "lockstep")]
-    clock: ClockMode,
-    /// DDS domain (default: ROS_DOMAIN_ID, else 0).
-    #[arg(long)]
-    domain: Option<u16>,
-    /// Seconds to wait at start-up for every agent to be discovered and READY.
-    #[arg(long, default_value = "60", value_parser = nd::seconds)]
-    startup_timeout: Duration,
-    /// Seconds without the awaited u_i (lockstep) or without any new u_i from an agent
-    /// (realtime) before that agent counts as lost.
-    #[arg(long, default_value = "10", value_parser = nd::seconds)]
-    tick_timeout: Duration,
     /// Realtime: the newest u_i of an agent is held for at most this many ticks; an older one
     /// (the agent is late) is replaced by the fail-safe wrench (gravity compensation and
     /// damping) until a fresh one arrives.
     #[arg(long, default_value_t = 5)]
     max_u_age: u64,
-    /// Run a scenario that fails validation.
-    #[arg(long)]
-    allow_infeasible: bool,
     /// Record every topic of the run into this MCAP file (docs/recording.md).
     #[arg(long)]
     record: Option<PathBuf>,
@@ -160,12 +146,9 @@ struct WorldNode {
 
 fn run(args: &Args, ros: RosArgs) -> Result<i32> {
     let bad = |e: anyhow::Error| BadInput(format!("{e:#}"));
-    let s = nd::load_scenario(&args.scenario, args.allow_infeasible).map_err(bad)?;
+    let s = args.node.load().map_err(bad)?;
     let clock = TickClock::new(s.control_period).map_err(bad)?;
-    let domain = match args.domain {
-        Some(d) => d,
-        None => ros_shell::domain_id_from_env().map_err(bad)?,
-    };
+    let domain = args.node.domain().map_err(bad)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
@@ -182,10 +165,14 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
         params.f64("max_wrench"),
     );
     let mut session = Session::new(World::new(&s), roster);
-    let mut node = WorldNode::new(s, clock, args.clock, domain, ros, params)?;
+    let mut node = WorldNode::new(s, clock, args.node.clock, domain, ros, params)?;
     if let Some(path) = &args.record {
-        let rec =
-            formation_record::node::WorldRecorder::open(path, &node.s, args.clock, &mut node.sh)?;
+        let rec = formation_record::node::WorldRecorder::open(
+            path,
+            &node.s,
+            args.node.clock,
+            &mut node.sh,
+        )?;
         node.rec = Some(rec);
     }
     info!(
@@ -194,7 +181,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
         node.ids.len(),
         node.s.ticks(),
         node.s.control_period,
-        args.clock,
+        args.node.clock,
         domain
     );
     let mut proto = None;
@@ -208,7 +195,12 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
             node.hold(&session, start_delay)?;
             let start = Instant::now();
             let p = proto.insert(Protocol::new(
-                args.clock, timeouts, max_rate, max_u_age, &session, start,
+                args.node.clock,
+                timeouts,
+                max_rate,
+                max_u_age,
+                &session,
+                start,
             ));
             node.drive(&mut session, p)?;
             Ok(start.elapsed())
@@ -221,7 +213,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
         Ok(wall) => {
             let w = &session.w;
             if let Some(rec) = &node.rec {
-                rec.complete_terms(&mut node.sh, args.clock, Duration::from_secs(2));
+                rec.complete_terms(&mut node.sh, args.node.clock, Duration::from_secs(2));
             }
             let ticks_per_s = w.tick() as f64 / wall.as_secs_f64();
             let safety = node.collect_safety_reports(&session, Duration::from_secs(3));
@@ -230,7 +222,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 w,
                 RunMeta {
                     mode: Mode::Distributed,
-                    clock: args.clock,
+                    clock: args.node.clock,
                     wall_s: wall.as_secs_f64(),
                     processes: node.ids.len() as u32 + 1,
                 },
@@ -250,12 +242,8 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                     "second_half_s": second_half.map(|h| h.1),
                 }),
             );
-            write(&args.out.join("summary.json"), &summary.to_json_pretty())?;
-            write(&args.out.join("trajectory.csv"), &w.trajectory_csv())?;
-            write(&args.out.join("safety.csv"), &safety.csv(&node.s))?;
-            write(&args.out.join("scenario.yaml"), &node.s.to_yaml())?;
+            process::write_run_folder(&args.out, &node.s, w, &safety, &summary)?;
             let table = summary.table();
-            write(&args.out.join("summary.txt"), &table)?;
             info!(
                 "/world: done: {} ticks in {:.2} s ({:.0} ticks/s, {:.3} ms per tick); all specs held: {}",
                 w.tick(),
@@ -268,7 +256,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
                 info!(
                     "/world: /world/states sent again {} times (a tick that did not advance within {} ms or more: a sample lost on the way, or a slow agent)",
                     states_resent,
-                    nd::Resend::MIN.as_millis()
+                    ros_shell::Resend::MIN.as_millis()
                 );
             }
             {
@@ -306,10 +294,6 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
             Ok(exit::RUN_FAILED)
         }
     }
-}
-
-fn write(path: &std::path::Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Which of the world's per-tick tool topics some other process reads, from the DDS graph,
@@ -430,7 +414,7 @@ impl WorldNode {
                             );
                             continue;
                         }
-                        match nd::safety_records(&m) {
+                        match cv::safety_records(&m) {
                             Ok(r) => got[i] = Some(r),
                             Err(e) => {
                                 warn!("/world: the safety report of /agent_{} refused: {e}", m.id)
@@ -477,7 +461,7 @@ impl WorldNode {
     }
 
     fn publish_status(&self, state: u8, tick: u64, message: impl Into<String>) {
-        let m = nd::status_msg(&self.clock, "/world", 0, state, tick, message);
+        let m = cv::status_msg(&self.clock, "/world", 0, state, tick, message);
         if let Some(rec) = &self.rec {
             rec.put(names::WORLD_STATUS, &m, m.header.stamp);
         }
@@ -598,7 +582,7 @@ impl WorldNode {
     /// Start-up: wait until every agent is READY (it has discovered every endpoint it needs)
     /// and this node has discovered every endpoint it needs.
     fn handshake(&mut self, session: &mut Session, timeout: Duration) -> Result<(), Abort> {
-        self.publish_status(NodeStatus::STARTING, 0, nd::clock_status(self.mode));
+        self.publish_status(NodeStatus::STARTING, 0, cv::clock_status(self.mode));
         let t0 = Instant::now();
         let mut last_check = Instant::now() - Duration::from_secs(1);
         let mut last_report = Instant::now();
@@ -719,7 +703,7 @@ impl WorldNode {
             .iter()
             .enumerate()
             .map(|(i, &id)| {
-                nd::state_msg(
+                cv::state_msg(
                     &self.clock,
                     k,
                     id,
@@ -800,7 +784,7 @@ impl WorldNode {
     /// The run: wrench samples judged by the roster into the protocol, lost agents noticed, the
     /// protocol's actions out, until every tick is stepped.
     fn drive(&mut self, session: &mut Session, p: &mut Protocol) -> Result<(), Abort> {
-        self.publish_status(NodeStatus::RUNNING, 0, nd::clock_status(self.mode));
+        self.publish_status(NodeStatus::RUNNING, 0, cv::clock_status(self.mode));
         self.listeners.start(self.tool_topics.len());
         self.t0 = Instant::now();
         loop {
@@ -842,7 +826,7 @@ impl WorldNode {
                 let offer =
                     session
                         .roster
-                        .offer(i, writer, tick, want.clone(), nd::wrench_of(&m), k);
+                        .offer(i, writer, tick, want.clone(), cv::wrench_of(&m), k);
                 // The recording holds each u once: not the copies an agent sends again.
                 if let Some(rec) = self.rec.as_ref().filter(|_| offer != Offer::Repeat) {
                     rec.wrench(i, &m);

@@ -14,7 +14,7 @@ use ros_shell::ros_args::RosArgs;
 pub fn world_params(args: &Args, s: &Scenario, domain: u16, ros: &RosArgs) -> Result<ParamStore> {
     let fqn = ros.fully_qualified_name(ros_shell::names::WORLD_NODE);
     let mut p = ParamStore::new(&fqn);
-    nd::declare_common_params(&mut p, &args.scenario, s, args.clock, domain);
+    nd::declare_common_params(&mut p, &args.node.scenario, s, args.node.clock, domain);
     let agents: Vec<i64> = s.agents.iter().map(|a| a.id as i64).collect();
     for (name, value, what) in [
         (
@@ -47,12 +47,12 @@ pub fn world_params(args: &Args, s: &Scenario, domain: u16, ros: &RosArgs) -> Re
     }
     p.declare(timeout_param(
         "startup_timeout",
-        args.startup_timeout,
+        args.node.startup_timeout,
         "Seconds to wait at start-up for every agent (--startup-timeout)",
     ));
     p.declare(timeout_param(
         "tick_timeout",
-        args.tick_timeout,
+        args.node.tick_timeout,
         "Seconds without an awaited u_i before an agent counts as lost (--tick-timeout)",
     ));
     p.declare(

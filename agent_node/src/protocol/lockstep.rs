@@ -10,8 +10,8 @@ use crate::agent::Agent;
 use formation_core::control::GradientTerm;
 use formation_core::AgentId;
 use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, GradientTerms};
-use ros_shell::node::Resend;
 use ros_shell::GuidPrefix;
+use ros_shell::Resend;
 use std::collections::{BTreeMap, HashMap};
 use std::time::{Duration, Instant};
 

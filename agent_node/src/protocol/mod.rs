@@ -154,7 +154,7 @@ pub(crate) mod testing {
     use crate::agent::Agent;
     use formation_core::{generate, Scenario};
     use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, GradientTerms};
-    use ros_shell::node as nd;
+    use ros_shell::convert as cv;
     use ros_shell::{GuidPrefix, TickClock};
 
     /// The world's process.
@@ -183,7 +183,7 @@ pub(crate) mod testing {
             .iter()
             .map(|p| {
                 let st = formation_core::AgentState::at_rest(p.p0, p.q0);
-                nd::state_msg(&clock, k, p.id, &st, true, GuidPrefix::default())
+                cv::state_msg(&clock, k, p.id, &st, true, GuidPrefix::default())
             })
             .collect();
         AgentStates {
@@ -201,6 +201,6 @@ pub(crate) mod testing {
             target,
             grad: nalgebra::Vector6::zeros(),
         };
-        nd::terms_msg(&clock, k, source, &[t])
+        cv::terms_msg(&clock, k, source, &[t])
     }
 }

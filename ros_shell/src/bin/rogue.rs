@@ -19,8 +19,8 @@ use formation_msgs::formation_msgs::{
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
 use nalgebra::Vector6;
+use ros_shell::convert as cv;
 use ros_shell::names::{self, agent_topic};
-use ros_shell::node as nd;
 use ros_shell::{qos, Pub, Shell, TickClock};
 use std::time::Duration;
 
@@ -135,8 +135,8 @@ fn main() -> Result<()> {
 
 fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
     match a {
-        Attack::Wrench(p, v) => p.publish(nd::wrench_msg(clock, k, &Vector6::from_element(*v))),
-        Attack::StaleWrench(p) => p.publish(nd::wrench_msg(
+        Attack::Wrench(p, v) => p.publish(cv::wrench_msg(clock, k, &Vector6::from_element(*v))),
+        Attack::StaleWrench(p) => p.publish(cv::wrench_msg(
             clock,
             k.saturating_sub(1),
             &Vector6::from_element(1e3),
@@ -183,7 +183,7 @@ fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
                 })
                 .collect(),
         }),
-        Attack::Status(p) => p.publish(nd::status_msg(
+        Attack::Status(p) => p.publish(cv::status_msg(
             clock,
             "/world",
             0,

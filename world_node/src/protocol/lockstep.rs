@@ -7,7 +7,7 @@
 use super::{Abort, Action, Outbox, Session, Status, Timeouts};
 use crate::roster::Offer;
 use nalgebra::Vector6;
-use ros_shell::node::Resend;
+use ros_shell::Resend;
 use std::time::{Duration, Instant};
 
 /// The longest wait between two looks at the wire.

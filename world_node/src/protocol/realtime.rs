@@ -8,7 +8,7 @@ use super::{Abort, Action, Outbox, Session, Status, Timeouts};
 use crate::roster::Offer;
 use log::{info, warn};
 use nalgebra::Vector6;
-use ros_shell::node::Resend;
+use ros_shell::Resend;
 use std::ops::RangeInclusive;
 use std::time::{Duration, Instant};
 
