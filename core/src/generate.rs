@@ -684,7 +684,7 @@ fn obstacles(
             }
         }
         if !placed {
-            return Err(format!("no room for obstacle {z}"));
+            return Err(format!("no room for obstacle {}", z + 1));
         }
     }
     Ok(out)

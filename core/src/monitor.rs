@@ -51,7 +51,8 @@ impl Spec {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Margin {
     pub value: f64,
-    /// What attains it: "agents 1-2", "agent 3 / obstacle 0", "agent 2", "edge 2-4".
+    /// What attains it: "agents 1-2", "agent 3 / obstacle 1", "agent 2", "edge 2-4". Obstacles
+    /// are numbered from 1 in file order, as agents and the paper's O_1..O_Z count.
     pub at: String,
 }
 
@@ -143,8 +144,9 @@ fn obstacle_gap(s: &Scenario, i: usize, z: usize, st: &AgentState) -> f64 {
     (st.position() - o.center).norm() - (s.agents[i].radius + o.radius)
 }
 
+/// Obstacle `z` (an index into `s.obstacles`) is named `obstacle z + 1`.
 fn obstacle_at(s: &Scenario, i: usize, z: usize) -> String {
-    format!("agent {} / obstacle {z}", s.agents[i].id)
+    format!("agent {} / obstacle {}", s.agents[i].id, z + 1)
 }
 
 fn obstacle_collision(s: &Scenario, states: &[AgentState], out: &mut Margin) {
@@ -705,5 +707,26 @@ mod tests {
         // NaN states are violations, never silently held
         mon.observe(&s, 0.7, &[at(f64::NAN, 0.0), at(0.3, 0.0)]);
         assert!(!mon.held(Spec::WorkspaceBoundary));
+    }
+
+    /// Obstacles are named from 1, as agents and the paper's O_1..O_Z count: the first
+    /// obstacle in the file is "obstacle 1", in the margin and in the violation.
+    #[test]
+    fn obstacle_contacts_count_obstacles_from_1() {
+        let mut s = two_agents();
+        s.obstacles.push(Obstacle {
+            center: Vector3::new(0.0, -3.0, 0.0),
+            radius: 1.0,
+        });
+        let at = |x: f64, y: f64| AgentState::at_rest(Vector3::new(x, y, 0.0), Vector3::zeros());
+        let mut mon = SpecMonitor::default();
+        // Agent 2 touches the first obstacle (centre [0, 3, 0]), agent 1 is clear of both.
+        let m = mon.observe(&s, 0.0, &[at(-1.5, 0.0), at(0.0, 1.6)]);
+        assert_eq!(m.obstacle_collision.at, "agent 2 / obstacle 1");
+        assert_eq!(mon.violations.len(), 1);
+        assert_eq!(mon.violations[0].at, "agent 2 / obstacle 1");
+        // Agent 1 closest to the second obstacle (centre [0, -3, 0]).
+        let m = mon.observe(&s, 0.1, &[at(0.0, -1.6), at(1.5, 0.0)]);
+        assert_eq!(m.obstacle_collision.at, "agent 1 / obstacle 2");
     }
 }

@@ -62,7 +62,9 @@ pub fn b_singularity(theta: f64) -> (f64, f64) {
 pub enum DomainError {
     #[error("agent {me} collides with agent {other}")]
     AgentCollision { me: AgentId, other: AgentId },
-    #[error("agent {me} collides with obstacle {obstacle}")]
+    /// `obstacle` is the index into `Scenario::obstacles`; the message counts from 1
+    /// (`obstacle 1` is the first in the file), as agents and the paper's O_1..O_Z do.
+    #[error("agent {me} collides with obstacle {}", .obstacle + 1)]
     ObstacleCollision { me: AgentId, obstacle: usize },
     #[error("agent {me} touches the workspace boundary")]
     Boundary { me: AgentId },
@@ -524,5 +526,21 @@ mod tests {
             evaluate(&s, &s.agents[0], &x1, &sensed),
             Err(DomainError::AgentCollision { me: 1, other: 2 })
         );
+    }
+
+    /// The error keeps the index into `Scenario::obstacles`; its message counts from 1, as
+    /// agents and the paper's O_1..O_Z do.
+    #[test]
+    fn obstacle_collision_names_the_first_obstacle_1() {
+        let s = scenario(1.0);
+        // Agent 1 at the centre of the only obstacle, its edge partner 2 in range.
+        let x1 = Vector6::new(1.0, 1.0, 0.5, 0.0, 0.0, 0.0);
+        let sensed = [Sensed {
+            params: &s.agents[1],
+            x: Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        }];
+        let err = evaluate(&s, &s.agents[0], &x1, &sensed).unwrap_err();
+        assert_eq!(err, DomainError::ObstacleCollision { me: 1, obstacle: 0 });
+        assert_eq!(err.to_string(), "agent 1 collides with obstacle 1");
     }
 }

@@ -70,7 +70,8 @@ const BOUND_INSIDE: f64 = 1.0 - 1e-9;
 pub enum Constraint {
     /// Collision with the agent of this id.
     Agent(AgentId),
-    /// Collision with the obstacle of this index (file order).
+    /// Collision with the obstacle of this index into `Scenario::obstacles` (file order, from
+    /// 0; [`Constraint::key`] names it from 1).
     Obstacle(usize),
     /// The workspace boundary.
     Boundary,
@@ -85,12 +86,13 @@ pub enum Constraint {
 }
 
 impl Constraint {
-    /// A short stable name: `agent_3`, `obstacle_0`, `boundary`, `edge_2`, `reach`, `pitch`,
-    /// `undefined`.
+    /// A short stable name: `agent_3`, `obstacle_1`, `boundary`, `edge_2`, `reach`, `pitch`,
+    /// `undefined`. Obstacles are named from 1 in file order (`obstacle_1` is
+    /// `Constraint::Obstacle(0)`), as agents and the paper's O_1..O_Z count.
     pub fn key(self) -> String {
         match self {
             Constraint::Agent(id) => format!("agent_{id}"),
-            Constraint::Obstacle(z) => format!("obstacle_{z}"),
+            Constraint::Obstacle(z) => format!("obstacle_{}", z + 1),
             Constraint::Boundary => "boundary".into(),
             Constraint::Edge(id) => format!("edge_{id}"),
             Constraint::Reach => "reach".into(),
@@ -1019,9 +1021,10 @@ mod tests {
         let gentle = Vector6::new(1.0, 2.0, 100.0, 0.1, 0.0, -0.1);
         let o = filter(&s, &s.agents[0], &limits[0], &states[0], &nb, &gentle);
         assert_eq!(o, Outcome::untouched(gentle));
-        // Agent 3 heading for obstacle 0 at 1 m/s, 0.1 m from it, with a nominal that keeps
-        // pushing it on (500 N on 5 kg): the layer lets it speed up only while braking can
-        // still stop it, then brakes; it stops short of the obstacle and stays there.
+        // Agent 3 heading for obstacle 1 (obstacles[0]) at 1 m/s, 0.1 m from it, with a
+        // nominal that keeps pushing it on (500 N on 5 kg): the layer lets it speed up only
+        // while braking can still stop it, then brakes; it stops short of the obstacle and
+        // stays there.
         states[2] = AgentState {
             x: Vector6::new(1.5, 0.6, 0.0, 0.0, 0.0, 0.0),
             v: Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
@@ -1077,7 +1080,7 @@ mod tests {
         assert!(clipped);
         assert!((u.fixed_rows::<3>(0).norm() - limits.force_bound).abs() < 1e-6);
         assert!((u.fixed_rows::<3>(3).norm() - limits.torque_bound).abs() < 1e-6);
-        // Agent 1 inside obstacle 0's margin, moving towards it.
+        // Agent 1 inside the margin of obstacle 1 (obstacles[0]), moving towards it.
         let own = AgentState {
             x: Vector6::new(1.5, 0.6, 0.0, 0.0, 0.0, 0.0),
             v: Vector6::new(0.0, 5.0, 0.0, 0.0, 0.0, 0.0),
@@ -1122,5 +1125,15 @@ mod tests {
         }
         assert_eq!(Constraint::from_code(0, 0), None);
         assert_eq!(Constraint::from_code(8, 0), None);
+    }
+
+    /// The names written to safety.csv and the summary count obstacles from 1, as agents and
+    /// the paper's O_1..O_Z do; the wire code keeps the index into the file's list.
+    #[test]
+    fn keys_number_obstacles_from_1() {
+        assert_eq!(Constraint::Obstacle(0).key(), "obstacle_1");
+        assert_eq!(Constraint::Obstacle(2).key(), "obstacle_3");
+        assert_eq!(Constraint::Agent(3).key(), "agent_3");
+        assert_eq!(Constraint::Obstacle(0).code(), (2, 0));
     }
 }

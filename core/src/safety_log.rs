@@ -173,7 +173,7 @@ pub struct AgentSafety {
     pub min_lambda_torque: f64,
     /// When the layer first acted [s].
     pub first_acted_t: Option<f64>,
-    /// How often each constraint limited the wrench (`agent_3`, `obstacle_0`, `boundary`,
+    /// How often each constraint limited the wrench (`agent_3`, `obstacle_1`, `boundary`,
     /// `edge_2`, `reach`, `pitch`, `undefined`).
     pub bindings: BTreeMap<String, u64>,
 }
@@ -321,5 +321,24 @@ mod tests {
             .nth(1)
             .unwrap()
             .starts_with("0.03,3,2,0.2,1,agent_2,,false,false"));
+    }
+
+    /// The first obstacle is `obstacle_1` in safety.csv and in the summary's bindings.
+    #[test]
+    fn the_first_obstacle_is_obstacle_1() {
+        let s = lattice(3, 1);
+        let mut log = SafetyLog::default();
+        let mut r = record(2, 1, 0.5, true, false);
+        r.action.force_binding = Some(Constraint::Obstacle(0));
+        log.merge([r]);
+        log.finish();
+        let csv = log.csv(&s);
+        assert_eq!(
+            csv.lines().nth(1),
+            Some("0.02,2,1,0.5,1,obstacle_1,,true,false")
+        );
+        let sum = log.summary(&s);
+        assert_eq!(sum.agents[0].bindings.get("obstacle_1"), Some(&1));
+        assert_eq!(sum.agents[0].bindings.len(), 1);
     }
 }

@@ -162,12 +162,12 @@ fn cases() -> Vec<Case> {
         case(
             "sensing radius too small for the obstacle barrier",
             &[(AGENT_4, "{id: 4, position: [-4.0, 3.0, 6.0], sensing_radius: 0.9,")],
-            Line("error: agents[3].sensing_radius: d_4 = 0.9 m must be > r_4 + r_o = 1 m for obstacles[0], else its obstacle barrier never activates (breakpoint d_i^2 - (r_i + r_o)^2 = -0.19 m^2 is not positive)", 6),
+            Line("error: agents[3].sensing_radius: d_4 = 0.9 m must be > r_4 + r_o = 1 m for obstacle 1 (obstacles[0]), else its obstacle barrier never activates (breakpoint d_i^2 - (r_i + r_o)^2 = -0.19 m^2 is not positive)", 6),
         ),
         case(
             "Assumption 2.1: obstacles too close to each other",
             &[("[-1.0, 1.0, 3.0]", "[-3.0, 3.0, 3.2]")],
-            Line("error: obstacles[1]: obstacles[0] and obstacles[1] are 1.8 m apart (centres); Assumption 2 needs > 2 max r_i + r_o0 + r_o1 = 2 m so that agents can pass between them", 1),
+            Line("error: obstacles[1]: obstacle 1 (obstacles[0]) and obstacle 2 (obstacles[1]) are 1.8 m apart (centres); Assumption 2 needs > 2 max r_i + r_o1 + r_o2 = 2 m so that agents can pass between them", 1),
         ),
         case(
             "Assumption 2.2: obstacle too close to the boundary",
@@ -182,7 +182,7 @@ fn cases() -> Vec<Case> {
         case(
             "initial agent-obstacle collision",
             &[("[-4.0, 3.0, 6.0]", "[-3.5, 3.0, 5.5]")],
-            Line("error: agents[3].position: agent 4 collides with obstacles[0] at t = 0: ||p_4(0) - p_o|| = 0.707107 m, must be > r_4 + r_o = 1 m (Problem 1)", 1),
+            Line("error: agents[3].position: agent 4 collides with obstacle 1 (obstacles[0]) at t = 0: ||p_4(0) - p_o|| = 0.707107 m, must be > r_4 + r_o = 1 m (Problem 1)", 1),
         ),
         case(
             "initially outside the workspace",

@@ -10,6 +10,13 @@ pub(super) fn join_ids(ids: &[AgentId], sep: &str) -> String {
         .join(sep)
 }
 
+/// Obstacle `z` (an index into the file's `obstacles`) in a message: `obstacle 1 (obstacles[0])`.
+/// Messages count obstacles from 1, as agents and the paper's O_1..O_Z do, and give the file
+/// path too.
+pub(super) fn obstacle(z: usize) -> String {
+    format!("obstacle {} (obstacles[{z}])", z + 1)
+}
+
 /// A number for a message: up to 6 decimals, trailing zeros trimmed; exponent form for very
 /// small or large magnitudes.
 pub(super) fn num(v: f64) -> String {
@@ -96,5 +103,11 @@ mod tests {
         // The printed paper's roll residual, summed as floating point.
         let r = -PI / 12.0 + 5.0 * PI / 24.0 + PI / 8.0;
         assert_eq!(angle(r), "0.785398 rad (pi/4)");
+    }
+
+    #[test]
+    fn obstacles_count_from_1_and_give_the_file_path() {
+        assert_eq!(obstacle(0), "obstacle 1 (obstacles[0])");
+        assert_eq!(obstacle(11), "obstacle 12 (obstacles[11])");
     }
 }

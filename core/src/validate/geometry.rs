@@ -3,7 +3,7 @@
 //! initial conditions of Problem 1 (no collision, inside the workspace, |theta_i(0)| < pi/2)
 //! and each edge's range at t = 0 and desired distance and pitch.
 
-use super::format::{angle, num};
+use super::format::{angle, num, obstacle};
 use super::validator::Validator;
 use crate::scenario::{AgentId, Scenario};
 use nalgebra::Vector3;
@@ -66,13 +66,14 @@ impl Validator<'_> {
                     self.error(
                         format!("{field}.sensing_radius"),
                         format!(
-                            "d_{} = {} m must be > r_{} + r_o = {} m for obstacles[{z}], else \
-                             its obstacle barrier never activates (breakpoint \
-                             d_i^2 - (r_i + r_o)^2 = {} m^2 is not positive)",
+                            "d_{} = {} m must be > r_{} + r_o = {} m for {}, else its obstacle \
+                             barrier never activates (breakpoint d_i^2 - (r_i + r_o)^2 = {} m^2 \
+                             is not positive)",
                             a.id,
                             num(a.sensing_radius),
                             a.id,
                             num(need),
+                            obstacle(z),
                             num(a.sensing_radius.powi(2) - need.powi(2))
                         ),
                     );
@@ -91,10 +92,14 @@ impl Validator<'_> {
                     self.error(
                         format!("obstacles[{w}]"),
                         format!(
-                            "obstacles[{z}] and obstacles[{w}] are {} m apart (centres); \
-                             Assumption 2 needs > 2 max r_i + r_o{z} + r_o{w} = {} m so that \
-                             agents can pass between them",
+                            "{} and {} are {} m apart (centres); Assumption 2 needs \
+                             > 2 max r_i + r_o{} + r_o{} = {} m so that agents can pass between \
+                             them",
+                            obstacle(z),
+                            obstacle(w),
                             num(sep),
+                            z + 1,
+                            w + 1,
                             num(need)
                         ),
                     );
@@ -153,8 +158,9 @@ impl Validator<'_> {
                     self.error(
                         format!("{field}.position"),
                         format!(
-                            "agent {i} collides with obstacles[{z}] at t = 0: \
-                             ||p_{i}(0) - p_o|| = {} m, must be > r_{i} + r_o = {} m (Problem 1)",
+                            "agent {i} collides with {} at t = 0: ||p_{i}(0) - p_o|| = {} m, \
+                             must be > r_{i} + r_o = {} m (Problem 1)",
+                            obstacle(z),
                             num(dist),
                             num(need),
                             i = a.id
@@ -271,7 +277,7 @@ mod tests {
                 &r,
                 Severity::Error,
                 "agents[3].sensing_radius",
-                "d_4 = 0.9 m must be > r_4 + r_o = 1 m for obstacles[0]"
+                "d_4 = 0.9 m must be > r_4 + r_o = 1 m for obstacle 1 (obstacles[0])"
             ),
             "{r}"
         );
