@@ -3,7 +3,7 @@
 //! puts no two agents in collision, keeps pitch away from the singularity and can be placed
 //! clear of the obstacles.
 
-use super::format::{angle, join_ids, num};
+use super::format::{angle, capped, num};
 use super::graph::{Forest, Graph};
 use super::validator::Validator;
 use crate::scenario::{AgentId, Scenario};
@@ -40,9 +40,10 @@ impl Validator<'_> {
             let e = &s.edges[k];
             let node = g.ids.binary_search(&e.i).unwrap_or(0);
             bad_component[forest.component_of[node]] = true;
-            let name = join_ids(&c.agents, "-");
-            let mut path = join_ids(&c.agents, "->");
-            path.push_str(&format!("->{}", c.agents[0]));
+            let name = capped(&c.agents, "-");
+            let mut round = c.agents.clone();
+            round.push(c.agents[0]);
+            let path = capped(&round, "->");
             let parts: Vec<String> = (0..6)
                 .filter(|&m| c.residual[m].abs() > tol)
                 .map(|m| {
@@ -91,14 +92,8 @@ impl Validator<'_> {
         let s = self.s;
         let mut sorted = members.to_vec();
         sorted.sort_by_key(|&n| g.ids[n]);
-        let names = format!(
-            "{{{}}}",
-            sorted
-                .iter()
-                .map(|&n| g.ids[n].to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        let ids: Vec<AgentId> = sorted.iter().map(|&n| g.ids[n]).collect();
+        let names = format!("{{{}}}", capped(&ids, ", "));
         let edge_pairs: HashSet<(AgentId, AgentId)> = graph
             .iter()
             .map(|&k| {
@@ -246,8 +241,9 @@ fn find_placement(bodies: &[(Vector3<f64>, f64)], s: &Scenario) -> Option<Vector
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::generate::lattice;
     use crate::validate::testing::*;
-    use crate::validate::{inconsistent_cycles, load, Severity};
+    use crate::validate::{inconsistent_cycles, load, validate, Severity};
 
     #[test]
     fn paper_as_printed_cycle() {
@@ -341,5 +337,51 @@ mod tests {
             (Vector3::new(19.8, 0.0, 0.0), 0.25),
         ];
         assert!(find_placement(&wide, &s).is_none());
+    }
+
+    /// The goal formation of a large component is named by its first agents and how many more.
+    #[test]
+    fn a_large_component_is_named_shortly() {
+        // Pitch offsets that add up along the lattice: theta_i = 0.2 i, a spread of 5.2 rad.
+        let mut s = lattice(27, 1);
+        for e in &mut s.edges {
+            e.x_des[4] = 0.2 * (e.i as f64 - e.j as f64);
+        }
+        let r = validate(&s.to_file(), &s);
+        assert!(
+            has(
+                &r,
+                Severity::Error,
+                "edges",
+                "the goal formation of agents {1, 2, 3 and 24 more} needs theta_27 - theta_1 = \
+                 5.2 rad"
+            ),
+            "{r}"
+        );
+        assert_eq!(r.errors().count(), 1, "{r}");
+    }
+
+    /// A long inconsistent cycle is named by its first agents and how many more.
+    #[test]
+    fn a_long_cycle_is_named_shortly() {
+        // The ring around a 3 x 3 layer: eight agents, the centre (agent 5) removed.
+        let mut s = lattice(9, 1);
+        s.agents.retain(|a| a.id != 5);
+        s.edges.retain(|e| e.i != 5 && e.j != 5);
+        s.edges[0].x_des[2] += 0.5;
+        let c = inconsistent_cycles(&s, 1e-9);
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].agents.len(), 8);
+        let r = validate(&s.to_file(), &s);
+        let e: Vec<_> = r.errors().collect();
+        assert_eq!(e.len(), 1, "{r}");
+        assert!(
+            e[0].message.contains(
+                "around cycle 1-4-7 and 5 more: z residual -0.5 m; the sum of x_des along \
+                 1->4->7 and 6 more is [x 0, y 0, z -0.5, phi 0, theta 0, psi 0]"
+            ),
+            "{}",
+            e[0].message
+        );
     }
 }

@@ -1,13 +1,31 @@
 //! Numbers, angles and lists as the messages print them.
 
-use crate::scenario::AgentId;
 use std::f64::consts::PI;
+use std::fmt::Display;
 
-pub(super) fn join_ids(ids: &[AgentId], sep: &str) -> String {
-    ids.iter()
-        .map(|id| id.to_string())
+/// The longest list a message gives in full.
+const LISTED: usize = 6;
+/// How many items of a longer list a message shows.
+const SHOWN: usize = 3;
+
+/// `items` joined by `sep`, as a message lists ids, components or a cycle: in full up to
+/// [`LISTED`] items; a longer list (they grow with the team: a 3,150-agent file once printed a
+/// 20 KB warning) shows the first [`SHOWN`] and says how many more: `1, 2, 3 and 97 more`.
+pub(super) fn capped<T: Display>(items: &[T], sep: &str) -> String {
+    let shown = if items.len() > LISTED {
+        SHOWN
+    } else {
+        items.len()
+    };
+    let mut out = items[..shown]
+        .iter()
+        .map(|x| x.to_string())
         .collect::<Vec<_>>()
-        .join(sep)
+        .join(sep);
+    if shown < items.len() {
+        out.push_str(&format!(" and {} more", items.len() - shown));
+    }
+    out
 }
 
 /// Obstacle `z` (an index into the file's `obstacles`) in a message: `obstacle 1 (obstacles[0])`.
@@ -103,6 +121,23 @@ mod tests {
         // The printed paper's roll residual, summed as floating point.
         let r = -PI / 12.0 + 5.0 * PI / 24.0 + PI / 8.0;
         assert_eq!(angle(r), "0.785398 rad (pi/4)");
+    }
+
+    #[test]
+    fn long_lists_show_the_first_three_and_how_many_more() {
+        assert_eq!(capped::<u32>(&[], ", "), "");
+        assert_eq!(capped(&[7], ", "), "7");
+        assert_eq!(capped(&[1, 2, 3, 4, 5, 6], ", "), "1, 2, 3, 4, 5, 6");
+        assert_eq!(capped(&[1, 2, 3, 4, 5, 6, 7], ", "), "1, 2, 3 and 4 more");
+        let ids: Vec<u32> = (1..=100).collect();
+        assert_eq!(capped(&ids, "-"), "1-2-3 and 97 more");
+        assert_eq!(capped(&["{1, 2}", "{3}"], ", "), "{1, 2}, {3}");
+        // However long the list, the text is not.
+        let ids: Vec<u32> = (1_000_000..1_100_000).collect();
+        assert_eq!(
+            capped(&ids, ", "),
+            "1000000, 1000001, 1000002 and 99997 more"
+        );
     }
 
     #[test]

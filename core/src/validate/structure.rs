@@ -2,7 +2,7 @@
 //! distinct agents given once, every agent on an edge (N >= 2), and a warning when the graph is
 //! not connected.
 
-use super::format::join_ids;
+use super::format::capped;
 use super::graph::Graph;
 use super::validator::Validator;
 use crate::scenario::AgentId;
@@ -36,11 +36,7 @@ impl Validator<'_> {
                 first.insert(a.id, k);
             }
         }
-        let known = first
-            .keys()
-            .map(|id| id.to_string())
-            .collect::<Vec<_>>()
-            .join(", ");
+        let known = capped(&first.keys().collect::<Vec<_>>(), ", ");
         let mut pairs: HashMap<(AgentId, AgentId), usize> = HashMap::new();
         let mut graph = Vec::new();
         for (k, e) in f.edges.iter().enumerate() {
@@ -114,10 +110,10 @@ impl Validator<'_> {
                 .map(|c| {
                     let mut ids: Vec<AgentId> = c.iter().map(|&n| g.ids[n]).collect();
                     ids.sort_unstable();
-                    format!("{{{}}}", join_ids(&ids, ", "))
+                    format!("{{{}}}", capped(&ids, ", "))
                 })
-                .collect::<Vec<_>>()
-                .join(", ");
+                .collect::<Vec<_>>();
+            let list = capped(&list, ", ");
             self.warning(
                 "edges",
                 format!(
@@ -133,8 +129,11 @@ impl Validator<'_> {
 
 #[cfg(test)]
 mod tests {
+    use crate::generate::lattice;
+    use crate::scenario::Edge;
     use crate::validate::testing::*;
-    use crate::validate::{components, load, Severity};
+    use crate::validate::{components, load, validate, Severity};
+    use nalgebra::Vector6;
 
     #[test]
     fn components_of_a_split_graph() {
@@ -166,6 +165,52 @@ mod tests {
                 Severity::Error,
                 "agents[4].id",
                 "id 2 is already used by agents[1]"
+            ),
+            "{r}"
+        );
+    }
+
+    /// A 3,150-agent file whose graph fell apart once printed a 20 KB warning. Rows of the
+    /// lattice alone (15 agents each, 210 components): the warning names how many there are
+    /// and the first three, each shortened too.
+    #[test]
+    fn many_components_give_a_short_warning() {
+        let mut s = lattice(3150, 1);
+        // Keep the edges along x: each row of the lattice is a chain of its own.
+        s.edges.retain(|e| e.j == e.i + 1);
+        assert_eq!(components(&s).len(), 210);
+        let r = validate(&s.to_file(), &s);
+        assert!(r.is_ok(), "{r}");
+        let w: Vec<_> = r.warnings().collect();
+        assert_eq!(w.len(), 1, "{r}");
+        assert!(
+            w[0].message.contains(
+                "210 components {1, 2, 3 and 12 more}, {16, 17, 18 and 12 more}, \
+                 {31, 32, 33 and 12 more} and 207 more; each component"
+            ),
+            "{}",
+            w[0]
+        );
+        assert!(w[0].to_string().len() < 300, "{}", w[0]);
+    }
+
+    /// An edge to an unknown agent names a few known ids, not all of them.
+    #[test]
+    fn unknown_agent_lists_a_few_known_ids() {
+        let mut s = lattice(100, 1);
+        s.edges.push(Edge {
+            i: 1,
+            j: 1000,
+            x_des: Vector6::zeros(),
+        });
+        let k = s.edges.len() - 1;
+        let r = validate(&s.to_file(), &s);
+        assert!(
+            has(
+                &r,
+                Severity::Error,
+                &format!("edges[{k}] (1-1000).j"),
+                "agent 1000 is not in `agents` (known ids: 1, 2, 3 and 97 more)"
             ),
             "{r}"
         );
