@@ -21,7 +21,7 @@ use formation_msgs::formation_msgs::{
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
 use log::{debug, error, info, warn};
-use protocol::{Abort, Action, Outbox, Protocol, Timeouts};
+use protocol::{Abort, Action, Outbox, Protocol};
 use ros_shell::convert as cv;
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::{self as nd, ClockMode, NodeArgs};
@@ -34,6 +34,7 @@ mod agent;
 mod inbox;
 mod params;
 mod protocol;
+mod startup;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -178,12 +179,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     let clock = TickClock::new(s.control_period).map_err(bad)?;
     let domain = args.node.domain().map_err(bad)?;
     // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
-    let params = params::agent_params(args, &s, idx, domain, &ros).map_err(bad)?;
-    let timeouts = Timeouts {
-        startup: Duration::from_secs_f64(params.f64("startup_timeout")),
-        tick: Duration::from_secs_f64(params.f64("tick_timeout")),
-    };
-    let max_terms_age = params.i64("max_terms_age") as u64;
+    let (params, set) = params::agent_params(args, &s, idx, domain, &ros).map_err(bad)?;
     let sh = Shell::with_ros_args(&names::agent_node(args.id), domain, ros, Some(params))?;
     let mut wire = Wire::new(sh, &s, clock, args.node.clock, idx)?;
     wire.faults = args.inject_fault.clone();
@@ -200,12 +196,12 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
         wire.name, a.s.name, wire.mode, domain
     );
     let mut proto = None;
-    let result = wire.handshake(&mut a, timeouts.startup).and_then(|()| {
+    let result = wire.handshake(&mut a, set.timeouts.startup).and_then(|()| {
         wire.safety_pub = Some(wire.sh.publisher(names::SAFETY_REPORTS, qos::control())?);
         let p = proto.insert(Protocol::new(
             wire.mode,
-            timeouts,
-            max_terms_age,
+            set.timeouts,
+            set.max_terms_age,
             &a,
             Instant::now(),
         ));
@@ -378,97 +374,6 @@ impl Wire {
             }
         }
         Ok(None)
-    }
-
-    /// Start-up: READY once every endpoint this agent needs is discovered.
-    fn handshake(&mut self, a: &mut Agent, timeout: Duration) -> Result<(), Abort> {
-        self.publish_status(NodeStatus::STARTING, 0, "");
-        let t0 = Instant::now();
-        let mut last_report = Instant::now();
-        let mut last_check = Instant::now() - Duration::from_secs(1);
-        loop {
-            check_stop()?;
-            if let Some(end) = self.poll_world(a)? {
-                return Err(Abort::Failed(match end {
-                    End::Done => "the world ended the run before this agent was ready".into(),
-                    End::WorldFailed(m) => {
-                        format!("the world failed before this agent was ready: {m}")
-                    }
-                }));
-            }
-            // Reading the discovery database copies every endpoint of every participant: often
-            // at first, then less.
-            let every = if t0.elapsed() < Duration::from_secs(2) {
-                50
-            } else {
-                250
-            };
-            if last_check.elapsed() < Duration::from_millis(every) {
-                self.sh.wait(Duration::from_millis(20))?;
-                continue;
-            }
-            last_check = Instant::now();
-            let missing = self.handshake_missing();
-            if missing.is_empty() {
-                self.publish_status(NodeStatus::READY, 0, "");
-                self.sh.started();
-                info!(
-                    "{}: READY after {:.2} s",
-                    self.name,
-                    t0.elapsed().as_secs_f64()
-                );
-                return Ok(());
-            }
-            if t0.elapsed() > timeout {
-                return Err(Abort::Failed(format!(
-                    "start-up timed out after {:.0} s, not discovered: {}",
-                    timeout.as_secs_f64(),
-                    missing.join("; ")
-                )));
-            }
-            if last_report.elapsed() > Duration::from_secs(5) {
-                last_report = Instant::now();
-                info!("{}: waiting for: {}", self.name, missing.join("; "));
-                self.publish_status(
-                    NodeStatus::STARTING,
-                    0,
-                    format!("waiting for: {}", missing.join("; ")),
-                );
-            }
-            self.sh.wait(Duration::from_millis(50))?;
-        }
-    }
-
-    fn handshake_missing(&self) -> Vec<String> {
-        let d = self.sh.discovery();
-        let mut missing = Vec::new();
-        let r = |t: String| self.sh.resolve(&t);
-        let t = r(names::WORLD_STATES.to_string());
-        if d.writer_count(&t) < 1 {
-            missing.push(format!("writer of {t}"));
-        }
-        for &id in self.ids.iter().filter(|&&id| id != self.me) {
-            let t = r(agent_topic(id, names::INCOMING_TERMS));
-            if d.reader_count(&t) < 1 {
-                missing.push(format!("reader of {t}"));
-            }
-        }
-        let t = r(agent_topic(self.me, names::INCOMING_TERMS));
-        let c = d.writer_count(&t);
-        if c < self.lines_to_me {
-            missing.push(format!("writers of {t}: {c} of {}", self.lines_to_me));
-        }
-        for leaf in [names::WRENCH, names::STATUS] {
-            let t = r(agent_topic(self.me, leaf));
-            if d.reader_count(&t) < 1 {
-                missing.push(format!("reader of {t}"));
-            }
-        }
-        let t = r(names::WORLD_STATUS.to_string());
-        if d.writer_count(&t) < 1 {
-            missing.push(format!("writer of {t}"));
-        }
-        missing
     }
 
     /// Sends my safety-layer records of the run to the world (once), when I have answered the

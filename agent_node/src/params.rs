@@ -2,22 +2,44 @@
 //! `ros_shell::node::declare_common_params`, this agent's body and gain from the scenario, its
 //! formation neighbours, and its timeouts.
 
+use crate::protocol::Timeouts;
 use crate::Args;
 use anyhow::Result;
 use formation_core::Scenario;
 use ros_shell::node::{self as nd, timeout_param};
 use ros_shell::params::{Param, ParamStore, Value};
 use ros_shell::ros_args::RosArgs;
+use std::time::Duration;
+
+/// What the node runs with, read once from the parameters after the `--ros-args` overrides.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub timeouts: Timeouts,
+    /// Realtime: other agents' terms older than this many ticks are left out.
+    pub max_terms_age: u64,
+}
+
+impl Settings {
+    fn read(p: &ParamStore) -> Settings {
+        Settings {
+            timeouts: Timeouts {
+                startup: Duration::from_secs_f64(p.f64("startup_timeout")),
+                tick: Duration::from_secs_f64(p.f64("tick_timeout")),
+            },
+            max_terms_age: p.i64("max_terms_age") as u64,
+        }
+    }
+}
 
 /// The parameters of agent `args.id` (`idx` in `s.agents`), seeded from the scenario and the
-/// flags, with the ROS arguments' overrides applied.
+/// flags, with the ROS arguments' overrides applied, and the settings they give.
 pub fn agent_params(
     args: &Args,
     s: &Scenario,
     idx: usize,
     domain: u16,
     ros: &RosArgs,
-) -> Result<ParamStore> {
+) -> Result<(ParamStore, Settings)> {
     let a = &s.agents[idx];
     let fqn = ros.fully_qualified_name(&ros_shell::names::agent_node(a.id));
     let mut p = ParamStore::new(&fqn);
@@ -71,5 +93,6 @@ pub fn agent_params(
         .range(0.0, 1e9),
     );
     nd::apply_overrides(&mut p, ros)?;
-    Ok(p)
+    let settings = Settings::read(&p);
+    Ok((p, settings))
 }

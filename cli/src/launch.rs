@@ -9,6 +9,9 @@
 //!
 //! Exit status: 0 all specs held; 1 a spec was violated (or the formation did not converge);
 //! 2 bad input; 3 a process failed or was lost; 130 interrupted.
+//!
+//! Why one file of this size: the launcher is one sequence (spawn, watch, reap, report) whose
+//! steps share the child table; cutting it would scatter that one state.
 
 use crate::affinity::{self, Affinity, Placement};
 use anyhow::{bail, Context, Result};

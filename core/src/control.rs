@@ -29,18 +29,23 @@ pub struct GradientTerm {
     pub grad: Vector6<f64>,
 }
 
-/// The sensing model: the observations within agent `me`'s sensing radius
-/// (`||p_j - p_me|| < d_me`), without `me` itself, sorted by id, first of each id kept.
+/// The sensing predicate: agent `me` senses a body at offset `delta = p_j - p_me` when
+/// `||delta|| < d_me` (compared squared). Every sensed set of the project uses it.
+pub fn senses(me: &AgentParams, delta: &Vector3<f64>) -> bool {
+    delta.norm_squared() < me.sensing_radius * me.sensing_radius
+}
+
+/// The sensing model: the observations within agent `me`'s sensing radius ([`senses`]),
+/// without `me` itself, sorted by id, first of each id kept.
 pub fn sensed<'a>(
     me: &AgentParams,
     own_x: &Vector6<f64>,
     others: &'a [Observation],
 ) -> Vec<&'a Observation> {
     let p = own_x.fixed_rows::<3>(0);
-    let d2 = me.sensing_radius * me.sensing_radius;
     let mut v: Vec<&Observation> = others
         .iter()
-        .filter(|o| o.id != me.id && (o.x.fixed_rows::<3>(0) - p).norm_squared() < d2)
+        .filter(|o| o.id != me.id && senses(me, &(o.x.fixed_rows::<3>(0) - p)))
         .collect();
     v.sort_by_key(|o| o.id);
     v.dedup_by_key(|o| o.id);

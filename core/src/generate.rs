@@ -13,6 +13,9 @@
 //! (r_i + r_j, min(d_i, d_j)), and the displacements are consistent around every cycle because
 //! they all come from one target configuration. [`random`] keeps only what `formation check`
 //! accepts.
+//!
+//! Why one file of this size: the two generators (lattice, random) share the target-configuration
+//! and edge-placement helpers that keep their scenarios consistent around every cycle.
 
 use crate::scenario::{AgentParams, Barriers, Edge, Obstacle, Scenario};
 use crate::validate;

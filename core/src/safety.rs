@@ -46,6 +46,10 @@
 //! If a margin is already non-positive when a step begins (a state that left the set through
 //! something the layer does not control: a latency beyond its bound, a body not running it), the
 //! agent brakes and the outcome says `certified: false`; the run reports it.
+//!
+//! Why one file of this size: the layer's guarantee is one argument (the margins, their one-step
+//! bounds, the clamp and the brake), kept together so that it can be checked against
+//! docs/safety.md in one reading; about a third of the lines are its property tests.
 
 use crate::dynamics::world_inertia;
 use crate::scenario::{AgentId, AgentParams, Scenario};

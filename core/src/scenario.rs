@@ -3,6 +3,9 @@
 //!
 //! Parsing is I/O free: callers hand in the text and a name for error messages.
 //! A parsed scenario is not yet checked against the paper's assumptions; see [`crate::validate`].
+//!
+//! Why one file of this size: the file format and the model it becomes are read together (every
+//! YAML field beside the model field and default it sets); validation lives in `validate/`.
 
 use nalgebra::{Vector3, Vector6};
 use serde::{Deserialize, Deserializer, Serialize};

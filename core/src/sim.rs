@@ -281,11 +281,10 @@ fn sensed_potentials(s: &Scenario, states: &[AgentState]) -> Vec<Sensing> {
     for_each_chunk(&mut outcomes, 1, |j, out| {
         let a = &s.agents[j];
         let own_x = states[j].x;
-        // control::sensed: ||p_o - p_j||^2 < d_j^2 (the same numbers: p_o - p_j is the same
-        // vector, and nalgebra's norm_squared is the same sum for a view and a vector).
+        // The predicate of control::sensed on the same offsets p_k - p_j (a view and a vector
+        // give the same numbers), over candidates from the grid instead of every agent.
         let p = pos[j];
-        let d2 = a.sensing_radius * a.sensing_radius;
-        let senses = |k: usize| k != j && (pos[k] - p).norm_squared() < d2;
+        let senses = |k: usize| k != j && control::senses(a, &(pos[k] - p));
         let mut seen = Vec::with_capacity(32);
         if use_grid {
             grid.for_each_within(j, 2, |k| {

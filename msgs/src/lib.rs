@@ -9,6 +9,12 @@
 //! agree field by field (see [`schema`]).
 //!
 //! No middleware here: the `ros_shell` crate puts these on DDS.
+//!
+//! Why one file of this size: one module per ROS 2 package, each a list of plain structs with
+//! their ROS 2 names, read as one table of what travels on the wire.
+//! They are not ros2-client's `builtin_interfaces`/`rcl_interfaces` on purpose: this crate has no
+//! middleware dependency, and ros2-client's copies lack the ROS 2 names ([`RosMessage`]) and the
+//! `Default` and `PartialEq` that the nodes and the tests use (docs/decisions/0001-poll-loop.md).
 
 use serde::{de::DeserializeOwned, Serialize};
 

@@ -1,4 +1,7 @@
 //! The figures: which exist, their sizes, the time-series charts, and writing PNG / SVG.
+//!
+//! Why one file of this size: each time-series figure is a short function over the same chart
+//! helpers; the workspace views are in `scene.rs`.
 
 use crate::data::{fmt_num, MarginKind, Run};
 use crate::series::{

@@ -1,6 +1,9 @@
 //! The workspace figures (paper Fig. 2 and Fig. 6): a 3D view zoomed on the agents and
 //! obstacles, the whole workspace seen from above, and two zoomed side projections.
 //! Spheres are drawn to scale (equal axis scales in every panel).
+//!
+//! Why one file of this size: the four panels share one projection and one sphere-drawing
+//! routine, so the file holds the whole of one figure.
 
 use crate::data::Run;
 use crate::figures::DrawResult;

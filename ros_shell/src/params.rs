@@ -17,6 +17,10 @@
 //!   applied at once.
 //!
 //! `set_parameters` answers every refused change with `successful = false` and a reason.
+//!
+//! Why one file of this size: the store, its three kinds of parameter and the six services that
+//! expose it are one contract (what `ros2 param` may read and change); see
+//! docs/decisions/0001-poll-loop.md for why ros2-client's own services do not serve it.
 
 use crate::ros_args::Override;
 use anyhow::{anyhow, Result};

@@ -265,6 +265,34 @@ impl Shell {
         })
     }
 
+    /// A ros2-client publisher on a ROS topic (resolved), for async use (`async_publish`).
+    pub fn ros2_publisher<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<ros2_client::Publisher<M>> {
+        let ros_topic = &self.resolve(name);
+        let topic = self.topic::<M>(ros_topic, &qos)?;
+        retry_when_busy(|| self.node.create_publisher::<M>(&topic, Some(qos.clone())))
+            .map_err(|e| anyhow!("cannot create publisher on {ros_topic}: {e}"))
+    }
+
+    /// A ros2-client subscription on a ROS topic (resolved), for async use (`async_take`); not
+    /// registered with [`Shell::wait`]'s poll.
+    pub fn ros2_subscription<M: RosMessage>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<ros2_client::Subscription<M>> {
+        let ros_topic = &self.resolve(name);
+        let topic = self.topic::<M>(ros_topic, &qos)?;
+        retry_when_busy(|| {
+            self.node
+                .create_subscription::<M>(&topic, Some(qos.clone()))
+        })
+        .map_err(|e| anyhow!("cannot create subscription on {ros_topic}: {e}"))
+    }
+
     /// A subscription on a ROS topic (resolved with [`Shell::resolve`]), woken by
     /// [`Shell::wait`].
     pub fn subscription<M: RosMessage>(&mut self, name: &str, qos: QosProfile) -> Result<Sub<M>> {

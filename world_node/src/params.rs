@@ -2,16 +2,53 @@
 //! `ros_shell::node::declare_common_params`, the scenario's physics, the node's timeouts,
 //! and the visualisation rates (`viz`), which may change while it runs.
 
+use crate::protocol::Timeouts;
 use crate::{viz, Args};
 use anyhow::Result;
 use formation_core::Scenario;
 use ros_shell::node::{self as nd, timeout_param};
 use ros_shell::params::{Param, ParamStore, Value};
 use ros_shell::ros_args::RosArgs;
+use std::time::Duration;
+
+/// What the node runs with, read once from the parameters after the `--ros-args` overrides
+/// (the flags seed the parameters, so a flag and an override reach the node the same way).
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub timeouts: Timeouts,
+    /// Realtime: ticks a u_i is held before the fail-safe wrench replaces it.
+    pub max_u_age: u64,
+    /// Lockstep: at most this many ticks per second of wall time (0: unbounded).
+    pub max_rate: f64,
+    /// Wait after every agent is ready before tick 0.
+    pub start_delay: Duration,
+    /// Actuator bound [N, N m] of a wrench the world accepts.
+    pub max_wrench: f64,
+}
+
+impl Settings {
+    fn read(p: &ParamStore) -> Settings {
+        Settings {
+            timeouts: Timeouts {
+                startup: Duration::from_secs_f64(p.f64("startup_timeout")),
+                tick: Duration::from_secs_f64(p.f64("tick_timeout")),
+            },
+            max_u_age: p.i64("max_u_age") as u64,
+            max_rate: p.f64("max_rate"),
+            start_delay: Duration::from_secs_f64(p.f64("start_delay")),
+            max_wrench: p.f64("max_wrench"),
+        }
+    }
+}
 
 /// The parameters of the world node, seeded from the scenario and the flags, with the ROS
-/// arguments' overrides applied.
-pub fn world_params(args: &Args, s: &Scenario, domain: u16, ros: &RosArgs) -> Result<ParamStore> {
+/// arguments' overrides applied, and the settings they give.
+pub fn world_params(
+    args: &Args,
+    s: &Scenario,
+    domain: u16,
+    ros: &RosArgs,
+) -> Result<(ParamStore, Settings)> {
     let fqn = ros.fully_qualified_name(ros_shell::names::WORLD_NODE);
     let mut p = ParamStore::new(&fqn);
     nd::declare_common_params(&mut p, &args.node.scenario, s, args.node.clock, domain);
@@ -94,5 +131,6 @@ pub fn world_params(args: &Args, s: &Scenario, domain: u16, ros: &RosArgs) -> Re
     );
     viz::declare_params(&mut p, 1.0 / s.control_period);
     nd::apply_overrides(&mut p, ros)?;
-    Ok(p)
+    let settings = Settings::read(&p);
+    Ok((p, settings))
 }

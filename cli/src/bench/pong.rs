@@ -6,6 +6,10 @@
 //! round trips. Both ends use `ros_shell` with the controller QoS, as the nodes do. A lockstep
 //! tick has three such hops on its critical path (state -> gradient terms -> u_i), so the best
 //! a tick can cost, with no computation and no fan-out, is 1.5 round trips.
+//!
+//! [`Loop::Tokio`] runs the same ping-pong on both ends on a tokio runtime with ros2-client's
+//! async API (`async_take`, `async_publish`) instead of the nodes' mio poll loop:
+//! `formation bench --loops` measures the two side by side (docs/decisions/0001-poll-loop.md).
 
 use super::procs::{self, Child};
 use crate::affinity::{self, Placement};
@@ -22,6 +26,54 @@ const PONG: &str = "/bench/pong";
 /// Round trips before the timed ones (the first ones include matching and warm-up).
 const WARMUP: usize = 50;
 
+/// The event loop of both ends of a ping-pong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Loop {
+    /// `ros_shell::Shell::wait` (mio), what the nodes run.
+    Poll,
+    /// A current-thread tokio runtime awaiting ros2-client's async `take` and `publish`.
+    Tokio,
+}
+
+impl Loop {
+    pub fn name(self) -> &'static str {
+        match self {
+            Loop::Poll => "mio poll loop (the nodes)",
+            Loop::Tokio => "tokio + ros2-client async",
+        }
+    }
+}
+
+/// How long a server runs at most, and how often the async one looks at the stop flag.
+const SERVE_FOR: Duration = Duration::from_secs(600);
+const STOP_CHECK: Duration = Duration::from_millis(200);
+
+/// The echo server on tokio (`formation bench --pong-async`), until SIGTERM/SIGINT.
+pub fn serve_async() -> Result<i32> {
+    ros_shell::install_signal_handlers();
+    let domain = ros_shell::domain_id_from_env()?;
+    let mut sh = Shell::new("bench_pong", domain)?;
+    let sub = sh.ros2_subscription::<AgentState>(PING, qos::control())?;
+    let publ = sh.ros2_publisher::<AgentState>(PONG, qos::control())?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()?;
+    rt.block_on(async {
+        let t0 = Instant::now();
+        while !ros_shell::stop_requested() && t0.elapsed() < SERVE_FOR {
+            match tokio::time::timeout(STOP_CHECK, sub.async_take()).await {
+                Ok(Ok((m, _))) => publ
+                    .async_publish(m)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("publish on {PONG}: {e:?}"))?,
+                Ok(Err(e)) => bail!("receive on {PING}: {e:?}"),
+                Err(_) => {} // no ping for a while: look at the stop flag
+            }
+        }
+        Ok(0)
+    })
+}
+
 /// The echo server (`formation bench --pong`): runs until SIGTERM/SIGINT (or 10 minutes).
 pub fn serve() -> Result<i32> {
     ros_shell::install_signal_handlers();
@@ -30,7 +82,7 @@ pub fn serve() -> Result<i32> {
     let sub = sh.subscription::<AgentState>(PING, qos::control())?;
     let publ = sh.publisher::<AgentState>(PONG, qos::control())?;
     let t0 = Instant::now();
-    while !ros_shell::stop_requested() && t0.elapsed() < Duration::from_secs(600) {
+    while !ros_shell::stop_requested() && t0.elapsed() < SERVE_FOR {
         sh.wait(Duration::from_millis(200))?;
         for m in sub.take_all()? {
             publ.publish(m)?;
@@ -71,8 +123,13 @@ pub fn measure(
     count: usize,
     log: &Path,
     placement: &Placement,
+    event_loop: Loop,
 ) -> Result<Option<PingPong>> {
-    let args = ["bench".to_string(), "--pong".to_string()];
+    let server_flag = match event_loop {
+        Loop::Poll => "--pong",
+        Loop::Tokio => "--pong-async",
+    };
+    let args = ["bench".to_string(), server_flag.to_string()];
     let mut server = vec![Child::new(launch::spawn(
         "bench-pong",
         exe,
@@ -89,7 +146,10 @@ pub fn measure(
                 if let Some(c) = placement.cpu(1) {
                     affinity::pin_current_thread(c);
                 }
-                ping(&mut server, domain, count)
+                match event_loop {
+                    Loop::Poll => ping(&mut server, domain, count),
+                    Loop::Tokio => ping_async(&mut server, domain, count),
+                }
             })
             .join()
             .unwrap_or_else(|_| Err(anyhow::anyhow!("the pinging thread panicked")))
@@ -151,6 +211,116 @@ fn ping(server: &mut [Child], domain: u16, count: usize) -> Result<Option<PingPo
         rtt_us,
         discovery_s,
     }))
+}
+
+/// [`ping`] on a current-thread tokio runtime with ros2-client's async API.
+fn ping_async(server: &mut [Child], domain: u16, count: usize) -> Result<Option<PingPong>> {
+    let interrupted = || SIGNALLED.load(Ordering::SeqCst) != 0;
+    let mut sh = Shell::new("bench_ping", domain)?;
+    let sub = sh.ros2_subscription::<AgentState>(PONG, qos::control())?;
+    let publ = sh.ros2_publisher::<AgentState>(PING, qos::control())?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()?;
+    rt.block_on(async {
+        let t0 = Instant::now();
+        loop {
+            let d = sh.discovery();
+            if d.reader_count(PING) >= 1 && d.writer_count(PONG) >= 1 {
+                break;
+            }
+            if interrupted() {
+                return Ok(None);
+            }
+            if let Some(st) = server[0].reap(false) {
+                bail!("the echo server {}", launch::describe(&st));
+            }
+            if t0.elapsed() > Duration::from_secs(30) {
+                bail!("the echo server was not discovered within 30 s");
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let discovery_s = t0.elapsed().as_secs_f64();
+        let mut rtt_us = Vec::with_capacity(count);
+        for k in 0..(count + WARMUP) as u64 {
+            let sent = Instant::now();
+            publ.async_publish(AgentState {
+                tick: k,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| anyhow::anyhow!("publish on {PING}: {e:?}"))?;
+            loop {
+                if interrupted() {
+                    return Ok(None);
+                }
+                let left = Duration::from_secs(5).saturating_sub(sent.elapsed());
+                match tokio::time::timeout(left, sub.async_take()).await {
+                    Ok(Ok((m, _))) if m.tick == k => break,
+                    Ok(Ok(_)) => {}
+                    Ok(Err(e)) => bail!("receive on {PONG}: {e:?}"),
+                    Err(_) => bail!("ping {k}: no echo within 5 s"),
+                }
+            }
+            if k as usize >= WARMUP {
+                rtt_us.push(sent.elapsed().as_secs_f64() * 1e6);
+            }
+        }
+        rtt_us.sort_by(f64::total_cmp);
+        Ok(Some(PingPong {
+            rtt_us,
+            discovery_s,
+        }))
+    })
+}
+
+/// `formation bench --loops`: the ping-pong with each event loop, `rounds` times each,
+/// alternating (so that a change in the machine's load hits both alike); prints the round-trip
+/// quantiles of every round and the median of each loop's medians.
+pub fn compare_loops(
+    exe: &Path,
+    domain: u16,
+    count: usize,
+    rounds: usize,
+    work: &Path,
+    placement: &Placement,
+) -> Result<i32> {
+    let loops = [Loop::Poll, Loop::Tokio];
+    let mut p50s: Vec<Vec<f64>> = vec![Vec::new(); loops.len()];
+    println!(
+        "DDS round trips of formation_msgs/AgentState between two processes, controller QoS, {count} per round, {rounds} rounds per loop"
+    );
+    println!(
+        "{:<28} {:>5} {:>9} {:>9} {:>9}",
+        "event loop", "round", "p50 us", "p90 us", "p99 us"
+    );
+    for round in 1..=rounds {
+        for (li, &l) in loops.iter().enumerate() {
+            let log = work.join(format!("bench-pong-{li}-{round}.log"));
+            let Some(p) = measure(exe, domain, count, &log, placement, l)? else {
+                return Ok(130);
+            };
+            println!(
+                "{:<28} {:>5} {:>9.0} {:>9.0} {:>9.0}",
+                l.name(),
+                round,
+                p.rtt(0.5),
+                p.rtt(0.9),
+                p.rtt(0.99)
+            );
+            p50s[li].push(p.rtt(0.5));
+        }
+    }
+    for (li, l) in loops.iter().enumerate() {
+        let mut v = p50s[li].clone();
+        v.sort_by(f64::total_cmp);
+        println!(
+            "{}: median of the round medians {:.0} us",
+            l.name(),
+            quantile(&v, 0.5)
+        );
+    }
+    Ok(0)
 }
 
 #[cfg(test)]
