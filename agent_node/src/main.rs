@@ -360,16 +360,21 @@ impl Wire {
             match m.state {
                 NodeStatus::DONE => return Ok(Some(End::Done)),
                 NodeStatus::FAILED => return Ok(Some(End::WorldFailed(m.message))),
-                NodeStatus::STARTING | NodeStatus::RUNNING => {
-                    if let Some(mode) = cv::clock_of_status(&m) {
-                        if mode != self.mode.as_str() {
-                            return Err(Abort::Failed(format!(
-                                "the world runs clock {mode}, this agent was started with --clock {}",
-                                self.mode
-                            )));
-                        }
+                NodeStatus::STARTING | NodeStatus::RUNNING => match cv::clock_of_status(&m) {
+                    Ok(Some(mode)) if mode != self.mode => {
+                        return Err(Abort::Failed(format!(
+                            "the world runs clock {mode}, this agent was started with --clock {}",
+                            self.mode
+                        )));
                     }
-                }
+                    Ok(_) => {}
+                    Err(code) => {
+                        return Err(Abort::Failed(format!(
+                                "the world announces clock code {code}, which this agent does not know \
+                                 (1 lockstep, 2 realtime): is it another version?"
+                            )));
+                    }
+                },
                 _ => {}
             }
         }

@@ -338,7 +338,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         let m = measure(&c.full, a.seconds);
         if interrupted() {
             eprintln!("bench: interrupted");
-            return Ok(launch::EXIT_INTERRUPTED);
+            return Ok(ros_shell::process::exit::INTERRUPTED);
         }
         rows.push(Row {
             name: c.name.clone(),
@@ -511,7 +511,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         }
     }
     Ok(if failed {
-        launch::EXIT_PROCESS_FAILED
+        ros_shell::process::exit::PROCESS_FAILED
     } else {
         0
     })

@@ -10,6 +10,7 @@ use clap::Args;
 use formation_core::campaign::{self, Aggregate, Config, RunResult};
 use formation_core::scenario::Law;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use ros_shell::process::exit;
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -175,7 +176,11 @@ pub fn run(a: CampaignArgs) -> Result<i32> {
         Err(e) => eprintln!("warning: no campaign figure: {e:#}"),
     }
     let unsafe_runs = results.iter().filter(|r| is_safe_law(r) && !r.safe).count();
-    Ok(if unsafe_runs > 0 { 1 } else { 0 })
+    Ok(if unsafe_runs > 0 {
+        exit::SPEC_VIOLATED
+    } else {
+        exit::OK
+    })
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {

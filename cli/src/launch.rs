@@ -17,6 +17,7 @@ use crate::affinity::{self, Affinity, Placement};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use formation_core::run::ClockMode;
+use ros_shell::process::{exit, Progress};
 use std::fs::{File, OpenOptions};
 use std::io::{IsTerminal, Read, Seek, SeekFrom, Write};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -24,11 +25,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
-
-/// Exit status of `formation launch` when a process failed or was lost.
-pub const EXIT_PROCESS_FAILED: i32 = 3;
-/// Exit status when stopped by a signal.
-pub const EXIT_INTERRUPTED: i32 = 130;
 
 /// Arguments of `formation launch`.
 #[derive(Debug, Args)]
@@ -246,7 +242,7 @@ pub(crate) fn spawn(
             }
             // The launcher may have died before the prctl: then nobody would ever stop us.
             if libc::getppid() != parent {
-                libc::_exit(EXIT_INTERRUPTED);
+                libc::_exit(exit::INTERRUPTED);
             }
             if let Some(c) = cpu {
                 affinity::pin_current_thread(c);
@@ -290,15 +286,15 @@ fn stop_all(procs: &mut [Proc], grace: Duration) {
     }
 }
 
-/// Follows the world's log for its `PROGRESS tick ticks t err rate` lines.
-struct Progress {
+/// Follows the world's log for its progress lines ([`Progress`]).
+struct ProgressLog {
     file: Option<File>,
     pos: u64,
     partial: String,
-    last: Option<(u64, u64, f64, f64, f64)>,
+    last: Option<Progress>,
 }
 
-impl Progress {
+impl ProgressLog {
     fn update(&mut self, path: &Path) {
         if self.file.is_none() {
             self.file = File::open(path).ok();
@@ -314,19 +310,8 @@ impl Progress {
         self.partial.push_str(&buf);
         while let Some(nl) = self.partial.find('\n') {
             let line: String = self.partial.drain(..=nl).collect();
-            if let Some(rest) = line.trim().strip_prefix("PROGRESS ") {
-                let v: Vec<&str> = rest.split_whitespace().collect();
-                if v.len() >= 5 {
-                    if let (Ok(a), Ok(b), Ok(c), Ok(d), Ok(e)) = (
-                        v[0].parse(),
-                        v[1].parse(),
-                        v[2].parse(),
-                        v[3].parse(),
-                        v[4].parse(),
-                    ) {
-                        self.last = Some((a, b, c, d, e));
-                    }
-                }
+            if let Some(p) = Progress::parse(&line) {
+                self.last = Some(p);
             }
         }
     }
@@ -469,7 +454,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     }
 
     let tty = std::io::stderr().is_terminal();
-    let mut progress = Progress {
+    let mut progress = ProgressLog {
         file: None,
         pos: 0,
         partial: String::new(),
@@ -508,8 +493,8 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             // An agent died mid-run: the world holds its body on the fail-safe wrench and the
             // others go on; with --respawn it is started again and rejoins.
             if died[i - 1].is_none() {
-                let at = progress.last.map_or(String::new(), |(k, _, t, _, _)| {
-                    format!(" after tick {k} (t = {t:.2} s)")
+                let at = progress.last.map_or(String::new(), |p| {
+                    format!(" after tick {} (t = {:.2} s)", p.tick, p.t)
                 });
                 let msg = format!("{} {}{at}", procs[i].name, describe(&st));
                 eprintln!(
@@ -567,7 +552,14 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             } else {
                 Duration::from_secs(2)
             };
-            if let Some((k, ticks, t, err, rate)) = progress.last {
+            if let Some(Progress {
+                tick: k,
+                ticks,
+                t,
+                max_edge_error: err,
+                ticks_per_s: rate,
+            }) = progress.last
+            {
                 if last_print.elapsed() >= every && ending.is_none() {
                     last_print = Instant::now();
                     let line = format!(
@@ -598,7 +590,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             stragglers.len(),
             logs.display()
         );
-        return Ok(EXIT_INTERRUPTED);
+        return Ok(exit::INTERRUPTED);
     }
     let world_ok = procs[0].status.is_some_and(|s| s.success());
     if world_ok && failures.is_empty() && !stragglers.is_empty() {
@@ -622,7 +614,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 }
             }
         }
-        return Ok(EXIT_PROCESS_FAILED);
+        return Ok(exit::PROCESS_FAILED);
     }
     let summary_path = args.out.join("summary.json");
     let text = std::fs::read_to_string(&summary_path)
@@ -650,7 +642,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     }
     // The same figures as `simulate`, drawn from the world's files.
     crate::plot::after_run(&args.out, args.quiet);
-    Ok(if held { 0 } else { 1 })
+    Ok(if held { exit::OK } else { exit::SPEC_VIOLATED })
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@ use clap::{Args, Parser, Subcommand};
 use formation_core::run::{ClockMode, Mode, RunMeta};
 use formation_core::summary::Summary;
 use formation_core::{sim, Scenario};
+use ros_shell::process::exit;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -95,7 +96,7 @@ fn main() -> ExitCode {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            ExitCode::from(exit::BAD_INPUT as u8)
         }
     }
 }
@@ -178,5 +179,9 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
         }
     }
     plot::after_run(&a.out, a.quiet);
-    Ok(if summary.all_specs_held { 0 } else { 1 })
+    Ok(if summary.all_specs_held {
+        exit::OK
+    } else {
+        exit::SPEC_VIOLATED
+    })
 }

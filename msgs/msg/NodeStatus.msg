@@ -4,6 +4,11 @@ uint8 READY=1
 uint8 RUNNING=2
 uint8 DONE=3
 uint8 FAILED=4
+# clock: the world's clock mode, in its STARTING and RUNNING statuses (an agent started with
+# another --clock stops with an error); CLOCK_UNSET in every other status.
+uint8 CLOCK_UNSET=0
+uint8 CLOCK_LOCKSTEP=1
+uint8 CLOCK_REALTIME=2
 
 std_msgs/Header header
 # Fully qualified node name, e.g. "/agent_3".
@@ -15,3 +20,4 @@ uint8 state
 uint64 tick
 # Human-readable detail (what is missing, why it failed).
 string message
+uint8 clock

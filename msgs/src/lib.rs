@@ -760,6 +760,7 @@ pub mod formation_msgs {
         pub state: u8,
         pub tick: u64,
         pub message: String,
+        pub clock: u8,
     }
     ros_message!(NodeStatus, "formation_msgs", "NodeStatus");
 
@@ -796,6 +797,9 @@ pub mod formation_msgs {
         pub const RUNNING: u8 = 2;
         pub const DONE: u8 = 3;
         pub const FAILED: u8 = 4;
+        pub const CLOCK_UNSET: u8 = 0;
+        pub const CLOCK_LOCKSTEP: u8 = 1;
+        pub const CLOCK_REALTIME: u8 = 2;
 
         /// The constant's name for `state`, for logs.
         pub fn state_name(state: u8) -> &'static str {

@@ -116,6 +116,9 @@ fn node_status_constants_match_the_msg_file() {
             ("RUNNING".to_string(), NodeStatus::RUNNING),
             ("DONE".to_string(), NodeStatus::DONE),
             ("FAILED".to_string(), NodeStatus::FAILED),
+            ("CLOCK_UNSET".to_string(), NodeStatus::CLOCK_UNSET),
+            ("CLOCK_LOCKSTEP".to_string(), NodeStatus::CLOCK_LOCKSTEP),
+            ("CLOCK_REALTIME".to_string(), NodeStatus::CLOCK_REALTIME),
         ]
     );
 }

@@ -205,18 +205,29 @@ pub fn status_msg(
         state,
         tick,
         message: message.into(),
+        clock: fm::NodeStatus::CLOCK_UNSET,
     }
 }
 
-/// The status message with which the world announces its clock mode (STARTING and RUNNING);
-/// an agent started with another `--clock` stops with an error ([`clock_of_status`]).
-pub fn clock_status(mode: ClockMode) -> String {
-    format!("clock={mode}")
+/// The `NodeStatus.clock` code of a clock mode: the world announces its mode in its STARTING
+/// and RUNNING statuses; an agent started with another `--clock` stops with an error
+/// ([`clock_of_status`]).
+pub fn clock_code(mode: ClockMode) -> u8 {
+    match mode {
+        ClockMode::Lockstep => fm::NodeStatus::CLOCK_LOCKSTEP,
+        ClockMode::Realtime => fm::NodeStatus::CLOCK_REALTIME,
+    }
 }
 
-/// The clock mode a world status announces ([`clock_status`]), as written.
-pub fn clock_of_status(m: &fm::NodeStatus) -> Option<&str> {
-    m.message.strip_prefix("clock=")
+/// The clock mode a status announces: `Ok(None)` when it announces none (`CLOCK_UNSET`),
+/// `Err(code)` for a code this build does not know.
+pub fn clock_of_status(m: &fm::NodeStatus) -> Result<Option<ClockMode>, u8> {
+    match m.clock {
+        fm::NodeStatus::CLOCK_UNSET => Ok(None),
+        fm::NodeStatus::CLOCK_LOCKSTEP => Ok(Some(ClockMode::Lockstep)),
+        fm::NodeStatus::CLOCK_REALTIME => Ok(Some(ClockMode::Realtime)),
+        other => Err(other),
+    }
 }
 
 /// `nav_msgs/Odometry` of a rigid body: pose in frame `world`, twist in the body frame
@@ -273,6 +284,21 @@ pub fn odometry(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The world's clock mode reads back from its status; other statuses announce none, and a
+    /// code this build does not know is an error, not a guess.
+    #[test]
+    fn the_clock_mode_crosses_the_status_and_unknown_codes_are_refused() {
+        let clock = TickClock::new(0.01).unwrap();
+        let mut m = status_msg(&clock, "/world", 0, fm::NodeStatus::STARTING, 0, "");
+        assert_eq!(clock_of_status(&m), Ok(None));
+        for mode in [ClockMode::Lockstep, ClockMode::Realtime] {
+            m.clock = clock_code(mode);
+            assert_eq!(clock_of_status(&m), Ok(Some(mode)));
+        }
+        m.clock = 7;
+        assert_eq!(clock_of_status(&m), Err(7));
+    }
 
     /// Every constraint crosses the wire and back unchanged, the codes are those of
     /// `msg/SafetyAction.msg`, and a report with an unknown code or a bad blend is refused.

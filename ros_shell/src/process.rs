@@ -10,15 +10,22 @@ use formation_core::{Scenario, World};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
-/// Exit codes of the node binaries and of `formation` (the launcher maps a node's to its own).
+/// Exit codes of the node binaries and of `formation`, in one table (the launcher maps a
+/// node's to its own).
 pub mod exit {
-    /// The run completed (whether the specs held is in `summary.json`).
+    /// A node: the run completed (whether the specs held is in `summary.json`).
+    /// `formation`: every spec held (and, for `campaign`, every run with the layer was safe).
     pub const OK: i32 = 0;
-    /// The run failed: a peer was lost or timed out, a protocol error.
+    /// A node: the run failed (a peer was lost or timed out, a protocol error).
     pub const RUN_FAILED: i32 = 1;
+    /// `formation simulate|launch`: a spec was violated or the formation did not converge;
+    /// `formation campaign`: a run with the safety layer violated a spec.
+    pub const SPEC_VIOLATED: i32 = 1;
     /// Bad input: arguments, scenario file.
     pub const BAD_INPUT: i32 = 2;
-    /// Stopped by SIGINT/SIGTERM.
+    /// `formation launch|bench`: a process it started failed or was lost.
+    pub const PROCESS_FAILED: i32 = 3;
+    /// Stopped by SIGINT/SIGTERM (or SIGHUP for `formation launch|bench`).
     pub const INTERRUPTED: i32 = 130;
 }
 
@@ -153,3 +160,91 @@ const SECURITY_NOISE: &[(&str, &str)] = &[
     ("rustdds::rtps::message_receiver", "SecurityError"),
     ("rustdds", "Could not find a remote EndpointCryptoHandle"),
 ];
+
+/// The world's progress, one line on its stderr about once a second
+/// (`PROGRESS tick ticks t max_edge_error ticks_per_s`), which `formation launch` follows in the
+/// world's log to show the run's progress and to say when an agent died.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Ticks stepped so far.
+    pub tick: u64,
+    /// Ticks of the whole run.
+    pub ticks: u64,
+    /// Simulation time [s].
+    pub t: f64,
+    /// The largest edge error now [m].
+    pub max_edge_error: f64,
+    /// Ticks per second of wall time since tick 0.
+    pub ticks_per_s: f64,
+}
+
+impl Progress {
+    const PREFIX: &'static str = "PROGRESS ";
+
+    /// The progress a log line reports, if it is a progress line.
+    pub fn parse(line: &str) -> Option<Progress> {
+        let v: Vec<&str> = line
+            .trim()
+            .strip_prefix(Self::PREFIX)?
+            .split_whitespace()
+            .collect();
+        let [tick, ticks, t, err, rate] = v.as_slice() else {
+            return None;
+        };
+        Some(Progress {
+            tick: tick.parse().ok()?,
+            ticks: ticks.parse().ok()?,
+            t: t.parse().ok()?,
+            max_edge_error: err.parse().ok()?,
+            ticks_per_s: rate.parse().ok()?,
+        })
+    }
+}
+
+impl std::fmt::Display for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}{} {} {:.3} {:.3e} {:.0}",
+            Self::PREFIX,
+            self.tick,
+            self.ticks,
+            self.t,
+            self.max_edge_error,
+            self.ticks_per_s
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Progress;
+
+    #[test]
+    fn a_progress_line_reads_back_as_written() {
+        let p = Progress {
+            tick: 120,
+            ticks: 3000,
+            t: 1.2,
+            max_edge_error: 0.0123,
+            ticks_per_s: 1500.0,
+        };
+        let line = p.to_string();
+        assert_eq!(line, "PROGRESS 120 3000 1.200 1.230e-2 1500");
+        assert_eq!(Progress::parse(&format!("{line}\n")), Some(p));
+    }
+
+    #[test]
+    fn other_lines_are_not_progress() {
+        for line in [
+            "",
+            "[    0.1 INFO  world_node] PROGRESS 1 2 3 4 5",
+            "PROGRESS 1 2 3 4",
+            "PROGRESS 1 2 3 4 5 6",
+            "PROGRESS one 2 3 4 5",
+            "PROGRESS -1 2 3 4 5",
+        ] {
+            assert_eq!(Progress::parse(line), None, "{line:?}");
+        }
+    }
+}

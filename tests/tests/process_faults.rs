@@ -6,7 +6,8 @@
 //!   same id it rejoins and the formation converges with all six specs;
 //! * the same agent never restarted: the run still ends, the summary says what happened;
 //! * a second process claiming a running agent's id is refused (exit 2, both sides report it);
-//! * the world SIGKILLed: every agent stops commanding and exits with a clear message.
+//! * the world SIGKILLed: every agent stops commanding and exits with a clear message;
+//! * an agent started with another `--clock` than the world's refuses to run and says why.
 
 use formation_tests::*;
 use std::path::Path;
@@ -163,4 +164,41 @@ for id in 1 2 3 4; do eval "wait \$A$id"; echo "agent_${{id}}_exit=$?"; done
         let l = log(&dir, &format!("agent_{id}.log"));
         assert!(l.contains("the world is gone"), "agent {id}:\n{l}");
     }
+}
+
+#[test]
+fn an_agent_started_with_another_clock_than_the_world_stops_and_says_why() {
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("clock-mismatch");
+    let sc = paper_with_t_final(&dir, 5.0);
+    // The world runs lockstep (the default); agent 1 was started with --clock realtime. The
+    // world announces its mode in NodeStatus.clock; the agent must refuse to run, not command
+    // a body on the wrong clock.
+    let script = format!(
+        r#"S="{sc}"; O="{out}"; T="--tick-timeout 1 --startup-timeout 20"
+"$B/agent_node" --scenario "$S" --id 1 --clock realtime $T 2>"$O/agent_1.log" & A1=$!
+for id in 2 3 4; do "$B/agent_node" --scenario "$S" --id $id $T 2>"$O/agent_$id.log" & eval "A$id=\$!"; done
+"$B/world_node" --scenario "$S" --out "$O" $T >"$O/world.out" 2>"$O/world.log" & W=$!
+wait $A1; echo "agent_1_exit=$?"
+wait $W; echo "world_exit=$?"
+for id in 2 3 4; do eval "wait \$A$id"; echo "agent_${{id}}_exit=$?"; done
+"#,
+        sc = sc.display(),
+        out = dir.display()
+    );
+    let out = run_script(&dir, &script, Duration::from_secs(90));
+    assert!(out.contains("agent_1_exit=1"), "{out}");
+    let a1 = log(&dir, "agent_1.log");
+    assert!(
+        a1.contains("the world runs clock lockstep, this agent was started with --clock realtime"),
+        "{a1}"
+    );
+    // The world does not run a team with an agent missing from the start: it fails and says who.
+    assert!(!out.contains("world_exit=0"), "{out}");
+    let world = log(&dir, "world.log");
+    assert!(
+        world.contains("/agent_1 reported FAILED: the world runs clock lockstep"),
+        "{world}"
+    );
+    assert!(!dir.join("summary.json").exists(), "{out}");
 }

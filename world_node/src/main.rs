@@ -10,8 +10,8 @@
 //! Clock modes: `lockstep` steps only when every u_i of tick k has arrived; `realtime` steps on
 //! the wall clock, holding the last u_i of each agent. The protocol is in docs/distributed.md.
 //!
-//! Progress goes to stderr as `PROGRESS tick ticks t max_edge_error` lines (the launcher reads
-//! them) besides the log.
+//! Progress goes to stderr as `PROGRESS tick ticks t max_edge_error ticks_per_s` lines
+//! (`ros_shell::process::Progress`; the launcher reads them) besides the log.
 
 use anyhow::{Context as _, Result};
 use clap::Parser;
@@ -384,7 +384,7 @@ impl WorldNode {
     /// The run: wrench samples judged by the roster into the protocol, lost agents noticed, the
     /// protocol's actions out, until every tick is stepped.
     fn drive(&mut self, session: &mut Session, p: &mut Protocol) -> Result<(), Abort> {
-        self.publish_status(NodeStatus::RUNNING, 0, cv::clock_status(self.mode));
+        self.publish_status(NodeStatus::RUNNING, 0, "");
         self.listeners.start(self.tool_topics.len());
         self.t0 = Instant::now();
         loop {

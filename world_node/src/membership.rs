@@ -6,7 +6,6 @@ use crate::WorldNode;
 use anyhow::Result;
 use formation_msgs::formation_msgs::NodeStatus;
 use log::{error, info, warn};
-use ros_shell::convert as cv;
 use ros_shell::names::{self, agent_topic};
 use ros_shell::GuidPrefix;
 use std::time::{Duration, Instant};
@@ -102,7 +101,7 @@ impl WorldNode {
         session: &mut Session,
         timeout: Duration,
     ) -> Result<(), Abort> {
-        self.publish_status(NodeStatus::STARTING, 0, cv::clock_status(self.mode));
+        self.publish_status(NodeStatus::STARTING, 0, "");
         let t0 = Instant::now();
         let mut last_check = Instant::now() - Duration::from_secs(1);
         let mut last_report = Instant::now();

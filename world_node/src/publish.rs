@@ -124,7 +124,10 @@ impl WorldNode {
     }
 
     pub(crate) fn publish_status(&self, state: u8, tick: u64, message: impl Into<String>) {
-        let m = cv::status_msg(&self.clock, "/world", 0, state, tick, message);
+        let mut m = cv::status_msg(&self.clock, "/world", 0, state, tick, message);
+        if state == NodeStatus::STARTING || state == NodeStatus::RUNNING {
+            m.clock = cv::clock_code(self.mode);
+        }
         if let Some(rec) = &self.rec {
             rec.put(names::WORLD_STATUS, &m, m.header.stamp);
         }
@@ -216,16 +219,14 @@ impl WorldNode {
             return;
         }
         self.last_progress = Instant::now();
-        let err = w.edge_errors().into_iter().fold(0.0, f64::max);
-        let rate = w.tick() as f64 / self.t0.elapsed().as_secs_f64().max(1e-9);
-        eprintln!(
-            "PROGRESS {} {} {:.3} {:.3e} {:.0}",
-            w.tick(),
-            self.s.ticks(),
-            w.time(),
-            err,
-            rate
-        );
+        let p = ros_shell::process::Progress {
+            tick: w.tick(),
+            ticks: self.s.ticks(),
+            t: w.time(),
+            max_edge_error: w.edge_errors().into_iter().fold(0.0, f64::max),
+            ticks_per_s: w.tick() as f64 / self.t0.elapsed().as_secs_f64().max(1e-9),
+        };
+        eprintln!("{p}");
     }
 
     /// Announces the end and gives the agents a moment to read it (they exit on DONE/FAILED),

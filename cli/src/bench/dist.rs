@@ -169,7 +169,7 @@ pub fn run(
             last_print = Instant::now();
             let log = std::fs::read_to_string(&world_log).unwrap_or_default();
             let line = match stats::last_progress(&log) {
-                Some((k, n)) => format!("tick {k}/{n}"),
+                Some(p) => format!("tick {}/{}", p.tick, p.ticks),
                 None => "start-up (spawn, DDS discovery, handshake)".into(),
             };
             let line = format!(

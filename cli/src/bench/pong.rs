@@ -298,7 +298,7 @@ pub fn compare_loops(
         for (li, &l) in loops.iter().enumerate() {
             let log = work.join(format!("bench-pong-{li}-{round}.log"));
             let Some(p) = measure(exe, domain, count, &log, placement, l)? else {
-                return Ok(130);
+                return Ok(ros_shell::process::exit::INTERRUPTED);
             };
             println!(
                 "{:<28} {:>5} {:>9.0} {:>9.0} {:>9.0}",

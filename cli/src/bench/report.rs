@@ -48,7 +48,7 @@ pub(super) fn stopped(work: &std::path::Path) -> i32 {
         "bench: interrupted; every process stopped; logs in {}",
         work.display()
     );
-    launch::EXIT_INTERRUPTED
+    ros_shell::process::exit::INTERRUPTED
 }
 
 pub(super) fn mib(kib: u64) -> f64 {

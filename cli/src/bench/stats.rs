@@ -3,6 +3,7 @@
 //! start-up time ("every agent is READY and discovered after X s"). Everything here is pure
 //! text processing, so it is unit-tested without any process.
 
+use ros_shell::process::Progress;
 use serde_json::Value;
 use std::collections::BTreeMap;
 
@@ -78,12 +79,9 @@ pub fn startup_s(world_log: &str) -> Option<f64> {
     })
 }
 
-/// The last `PROGRESS tick ticks t err rate` line of the world's log: (tick, ticks).
-pub fn last_progress(world_log: &str) -> Option<(u64, u64)> {
-    world_log.lines().rev().find_map(|l| {
-        let mut v = l.trim().strip_prefix("PROGRESS ")?.split_whitespace();
-        Some((v.next()?.parse().ok()?, v.next()?.parse().ok()?))
-    })
+/// The last progress line of the world's log (`ros_shell::process::Progress`).
+pub fn last_progress(world_log: &str) -> Option<Progress> {
+    world_log.lines().rev().find_map(Progress::parse)
 }
 
 /// What the `STATS` lines of one run add up to. Every field is `None` when no node printed
@@ -207,7 +205,8 @@ mod tests {
         );
         assert_eq!(stats_in_log(&log).unwrap().per_tick_us("terms"), Some(20.0));
         assert_eq!(stats_in_log("no stats here\n"), None);
-        assert_eq!(last_progress(&log), Some((10, 100)));
+        let p = last_progress(&log).unwrap();
+        assert_eq!((p.tick, p.ticks), (10, 100));
         assert_eq!(last_progress("PROGRESS x"), None);
     }
 
