@@ -101,17 +101,12 @@ fn main() {
         .and_then(|ros| run(&args, ros));
     let code = match run {
         Ok(code) => code,
-        Err(Abort::BadInput(msg)) => {
-            error!("{msg}");
-            exit::BAD_INPUT
-        }
-        Err(Abort::Failed(msg)) => {
-            error!("{msg}");
-            exit::RUN_FAILED
-        }
-        Err(Abort::Interrupted(sig)) => {
-            info!("agent_{}: stopped by signal {sig}", args.id);
-            exit::INTERRUPTED
+        Err(abort) => {
+            match &abort {
+                Abort::BadInput(msg) | Abort::Failed(msg) => error!("{msg}"),
+                Abort::Interrupted(sig) => info!("agent_{}: stopped by signal {sig}", args.id),
+            }
+            abort.exit_code()
         }
     };
     std::process::exit(code);

@@ -9,7 +9,6 @@ use formation_core::Scenario;
 use ros_shell::node::{self as nd, timeout_param};
 use ros_shell::params::{Param, ParamStore, Value};
 use ros_shell::ros_args::RosArgs;
-use std::time::Duration;
 
 /// What the node runs with, read once from the parameters after the `--ros-args` overrides.
 #[derive(Debug, Clone)]
@@ -22,10 +21,7 @@ pub struct Settings {
 impl Settings {
     fn read(p: &ParamStore) -> Settings {
         Settings {
-            timeouts: Timeouts {
-                startup: Duration::from_secs_f64(p.f64("startup_timeout")),
-                tick: Duration::from_secs_f64(p.f64("tick_timeout")),
-            },
+            timeouts: Timeouts::from_params(p),
             max_terms_age: p.i64("max_terms_age") as u64,
         }
     }

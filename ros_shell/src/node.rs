@@ -135,6 +135,27 @@ pub fn declare_common_params(
     ));
 }
 
+/// How long a node's tick protocol waits (`--startup-timeout`, `--tick-timeout`, or their
+/// parameters).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timeouts {
+    /// The world: for every agent's first u; an agent: for every endpoint and the first tick.
+    pub startup: Duration,
+    /// The world: for an agent's u of a tick (lockstep) or without a new u (realtime); an
+    /// agent: for another agent's terms of a tick.
+    pub tick: Duration,
+}
+
+impl Timeouts {
+    /// From the `startup_timeout` and `tick_timeout` parameters ([`timeout_param`]).
+    pub fn from_params(p: &crate::params::ParamStore) -> Timeouts {
+        Timeouts {
+            startup: Duration::from_secs_f64(p.f64("startup_timeout")),
+            tick: Duration::from_secs_f64(p.f64("tick_timeout")),
+        }
+    }
+}
+
 /// A timeout parameter [s] seeded from its flag.
 pub fn timeout_param(name: &str, value: std::time::Duration, what: &str) -> crate::params::Param {
     crate::params::Param::startup(

@@ -29,6 +29,34 @@ pub mod exit {
     pub const INTERRUPTED: i32 = 130;
 }
 
+/// Why a node's run stopped early; each has its exit code ([`Abort::exit_code`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Abort {
+    /// Bad input from the user (a file, a flag, two processes with one id).
+    BadInput(String),
+    /// The run failed (a peer lost or timed out, a protocol error).
+    Failed(String),
+    /// Stopped by this signal.
+    Interrupted(i32),
+}
+
+impl Abort {
+    /// The node's exit code for it ([`exit`]).
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Abort::BadInput(_) => exit::BAD_INPUT,
+            Abort::Failed(_) => exit::RUN_FAILED,
+            Abort::Interrupted(_) => exit::INTERRUPTED,
+        }
+    }
+}
+
+impl From<anyhow::Error> for Abort {
+    fn from(e: anyhow::Error) -> Self {
+        Abort::Failed(format!("{e:#}"))
+    }
+}
+
 /// Reads and validates a scenario file: the scenario and its validation report. An invalid
 /// scenario is an error (with the report and a pointer to `--allow-infeasible`) unless
 /// `allow_invalid`; then the caller sees `!report.is_ok()` and should say it runs anyway.

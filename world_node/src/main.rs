@@ -277,16 +277,15 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
             }
             Ok(exit::OK)
         }
-        Err(Abort::Interrupted(sig)) => {
-            let msg = format!("/world stopped by signal {sig}");
+        Err(abort) => {
+            let code = abort.exit_code();
+            let msg = match abort {
+                Abort::Interrupted(sig) => format!("/world stopped by signal {sig}"),
+                Abort::Failed(m) | Abort::BadInput(m) => m,
+            };
             error!("{msg}");
             node.finish(&session, 0, NodeStatus::FAILED, msg);
-            Ok(exit::INTERRUPTED)
-        }
-        Err(Abort::Failed(msg)) => {
-            error!("{msg}");
-            node.finish(&session, 0, NodeStatus::FAILED, msg);
-            Ok(exit::RUN_FAILED)
+            Ok(code)
         }
     }
 }

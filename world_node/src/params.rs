@@ -29,10 +29,7 @@ pub struct Settings {
 impl Settings {
     fn read(p: &ParamStore) -> Settings {
         Settings {
-            timeouts: Timeouts {
-                startup: Duration::from_secs_f64(p.f64("startup_timeout")),
-                tick: Duration::from_secs_f64(p.f64("tick_timeout")),
-            },
+            timeouts: Timeouts::from_params(p),
             max_u_age: p.i64("max_u_age") as u64,
             max_rate: p.f64("max_rate"),
             start_delay: Duration::from_secs_f64(p.f64("start_delay")),

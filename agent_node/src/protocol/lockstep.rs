@@ -349,13 +349,7 @@ fn count_foreign_terms(a: &mut Agent, got: Option<&Received>, st: &[Option<State
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::testing::{agent, states, terms, ME, WORLD};
-
-    const T: Timeouts = Timeouts {
-        startup: Duration::from_secs(60),
-        tick: Duration::from_secs(10),
-    };
-    const OTHER: GuidPrefix = [7; 12];
+    use crate::protocol::testing::{agent, states, terms, ticks_of_u, ME, OTHER, T, WORLD};
 
     fn ms(t0: Instant, ms: u64) -> Instant {
         t0 + Duration::from_millis(ms)
@@ -368,13 +362,10 @@ mod tests {
         a.start(0, &st).senders
     }
 
-    fn ticks_of_u(out: &[Action]) -> Vec<u64> {
-        out.iter()
-            .filter_map(|x| match x {
-                Action::U { tick, .. } => Some(*tick),
-                _ => None,
-            })
-            .collect()
+    /// Agent 1 (index 0), a lockstep protocol started now, an empty outbox.
+    fn start() -> (Agent, Instant, Lockstep, Vec<Action>) {
+        let t0 = Instant::now();
+        (agent(0), t0, Lockstep::new(T, t0), Vec::new())
     }
 
     #[test]
@@ -412,10 +403,7 @@ mod tests {
 
     #[test]
     fn missing_terms_are_left_out_after_the_timeout() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         p.on_states(&mut a, states(0), WORLD);
         p.advance(&mut a, t0, &mut out).unwrap();
         p.on_terms(&mut a, terms(2, 1, 0), OTHER);
@@ -440,10 +428,7 @@ mod tests {
 
     #[test]
     fn terms_go_again_while_the_tick_stalls_and_u_when_the_world_asks_again() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         p.on_states(&mut a, states(0), WORLD);
         let wait = p.advance(&mut a, t0, &mut out).unwrap();
         assert_eq!(
@@ -484,10 +469,7 @@ mod tests {
 
     #[test]
     fn an_agent_the_world_moved_past_joins_the_newest_tick() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         p.on_states(&mut a, states(0), WORLD);
         p.advance(&mut a, t0, &mut out).unwrap();
         p.on_states(&mut a, states(3), WORLD);
@@ -506,10 +488,7 @@ mod tests {
 
     #[test]
     fn only_the_named_controllers_terms_count() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         let mut st = states(0);
         for m in &mut st.states {
             m.controller = [m.id as u8; 12];
@@ -535,10 +514,7 @@ mod tests {
 
     #[test]
     fn a_second_process_with_my_id_holds_back_then_gives_up() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         let mut st = states(0);
         st.states[0].controller = OTHER; // the world accepts another process as agent 1
         p.on_states(&mut a, st.clone(), WORLD);
@@ -559,10 +535,7 @@ mod tests {
 
     #[test]
     fn without_states_the_world_counts_as_gone() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         assert!(p.advance(&mut a, t0 + T.startup, &mut out).is_ok());
         match p.advance(&mut a, t0 + T.startup + Duration::from_secs(6), &mut out) {
             Err(Abort::Failed(m)) => assert!(m.contains("the world is gone"), "{m}"),
@@ -572,10 +545,7 @@ mod tests {
 
     #[test]
     fn non_finite_terms_count_as_an_empty_answer() {
-        let mut a = agent(0);
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, t0);
-        let mut out = Vec::new();
+        let (mut a, t0, mut p, mut out) = start();
         p.on_states(&mut a, states(0), WORLD);
         p.advance(&mut a, t0, &mut out).unwrap();
         let mut bad = terms(2, 1, 0);

@@ -122,45 +122,42 @@ impl Outbox for Vec<Action> {
     }
 }
 
-/// Why a run stopped early.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Abort {
-    /// Bad input from the user (a file, a flag, two processes with one id): exit code 2.
-    BadInput(String),
-    /// The run failed: exit code 1.
-    Failed(String),
-    /// Stopped by this signal.
-    Interrupted(i32),
-}
+pub use ros_shell::process::Abort;
 
-impl From<anyhow::Error> for Abort {
-    fn from(e: anyhow::Error) -> Self {
-        Abort::Failed(format!("{e:#}"))
-    }
-}
-
-/// How long the protocols wait.
-#[derive(Debug, Clone, Copy)]
-pub struct Timeouts {
-    /// For every endpoint and the first tick.
-    pub startup: Duration,
-    /// For another agent's terms of a tick.
-    pub tick: Duration,
-}
+pub use ros_shell::node::Timeouts;
 
 #[cfg(test)]
 pub(crate) mod testing {
     //! Hand-made samples for the protocol tests.
+    use super::{Action, Timeouts};
     use crate::agent::Agent;
     use formation_core::{generate, Scenario};
     use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, GradientTerms};
     use ros_shell::convert as cv;
     use ros_shell::{GuidPrefix, TickClock};
+    use std::time::Duration;
 
     /// The world's process.
     pub const WORLD: GuidPrefix = [9; 12];
     /// This agent's process.
     pub const ME: GuidPrefix = [1; 12];
+    /// Another agent's process.
+    pub const OTHER: GuidPrefix = [7; 12];
+    /// Timeouts that only the tests waiting for them meet.
+    pub const T: Timeouts = Timeouts {
+        startup: Duration::from_secs(60),
+        tick: Duration::from_secs(10),
+    };
+
+    /// The ticks of the u's among `out`.
+    pub fn ticks_of_u(out: &[Action]) -> Vec<u64> {
+        out.iter()
+            .filter_map(|x| match x {
+                Action::U { tick, .. } => Some(*tick),
+                _ => None,
+            })
+            .collect()
+    }
 
     /// Three agents in a row, each sensing the next (a lattice of 3).
     pub fn scenario() -> Scenario {

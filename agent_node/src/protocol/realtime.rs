@@ -276,23 +276,9 @@ impl Realtime {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::testing::{agent, states, terms, WORLD};
+    use crate::protocol::testing::{agent, states, terms, ticks_of_u, OTHER, T, WORLD};
 
-    const T: Timeouts = Timeouts {
-        startup: Duration::from_secs(60),
-        tick: Duration::from_secs(10),
-    };
     const PERIOD: Duration = Duration::from_millis(10);
-    const OTHER: GuidPrefix = [7; 12];
-
-    fn us(out: &[Action]) -> Vec<u64> {
-        out.iter()
-            .filter_map(|x| match x {
-                Action::U { tick, .. } => Some(*tick),
-                _ => None,
-            })
-            .collect()
-    }
 
     fn fresh(now: Instant) -> (Agent, Realtime) {
         (agent(0), Realtime::new(T, 5, PERIOD, 3, now))
@@ -315,7 +301,7 @@ mod tests {
         }
         p.advance(&mut a, t0 + Duration::from_millis(1), &mut out)
             .unwrap();
-        assert_eq!(us(&out), vec![0]);
+        assert_eq!(ticks_of_u(&out), vec![0]);
         assert_eq!(p.late_u, 0);
     }
 
@@ -329,9 +315,9 @@ mod tests {
         p.on_terms(&mut a, terms(2, 1, 0), OTHER, t0);
         p.advance(&mut a, t0 + Duration::from_millis(4), &mut out)
             .unwrap();
-        assert!(us(&out).is_empty());
+        assert!(ticks_of_u(&out).is_empty());
         p.advance(&mut a, t0 + PERIOD / 2, &mut out).unwrap();
-        assert_eq!(us(&out), vec![0]);
+        assert_eq!(ticks_of_u(&out), vec![0]);
         assert_eq!(p.late_u, 1);
     }
 
@@ -346,7 +332,7 @@ mod tests {
         p.on_states(&mut a, states(6), WORLD, t0);
         p.advance(&mut a, t0, &mut out).unwrap();
         p.advance(&mut a, t0 + PERIOD, &mut out).unwrap();
-        assert_eq!(us(&out), vec![6]);
+        assert_eq!(ticks_of_u(&out), vec![6]);
         assert_eq!(
             p.stale_terms, 2,
             "terms of tick 0 are 6 > 5 ticks old at tick 6"
@@ -388,7 +374,7 @@ mod tests {
         p.on_states(&mut a, states(0), WORLD, t0);
         p.advance(&mut a, t0, &mut out).unwrap();
         p.advance(&mut a, t0 + PERIOD, &mut out).unwrap();
-        assert_eq!(us(&out), vec![0]);
+        assert_eq!(ticks_of_u(&out), vec![0]);
         out.clear();
         p.on_states(&mut a, states(0), WORLD, t0 + PERIOD);
         p.advance(&mut a, t0 + 2 * PERIOD, &mut out).unwrap();

@@ -158,25 +158,31 @@ pub fn measure(
     result
 }
 
+/// Whether the pinging side has discovered the echo server's endpoints; an error when the server
+/// died or was not discovered within 30 s of `t0`.
+fn server_found(sh: &Shell, server: &mut [Child], t0: Instant) -> Result<bool> {
+    let d = sh.discovery();
+    if d.reader_count(PING) >= 1 && d.writer_count(PONG) >= 1 {
+        return Ok(true);
+    }
+    if let Some(st) = server[0].reap(false) {
+        bail!("the echo server {}", launch::describe(&st));
+    }
+    if t0.elapsed() > Duration::from_secs(30) {
+        bail!("the echo server was not discovered within 30 s");
+    }
+    Ok(false)
+}
+
 fn ping(server: &mut [Child], domain: u16, count: usize) -> Result<Option<PingPong>> {
     let interrupted = || SIGNALLED.load(Ordering::SeqCst) != 0;
     let mut sh = Shell::new("bench_ping", domain)?;
     let sub = sh.subscription::<AgentState>(PONG, qos::control())?;
     let publ = sh.publisher::<AgentState>(PING, qos::control())?;
     let t0 = Instant::now();
-    loop {
-        let d = sh.discovery();
-        if d.reader_count(PING) >= 1 && d.writer_count(PONG) >= 1 {
-            break;
-        }
+    while !server_found(&sh, server, t0)? {
         if interrupted() {
             return Ok(None);
-        }
-        if let Some(st) = server[0].reap(false) {
-            bail!("the echo server {}", launch::describe(&st));
-        }
-        if t0.elapsed() > Duration::from_secs(30) {
-            bail!("the echo server was not discovered within 30 s");
         }
         sh.wait(Duration::from_millis(20))?;
     }
@@ -224,19 +230,9 @@ fn ping_async(server: &mut [Child], domain: u16, count: usize) -> Result<Option<
         .build()?;
     rt.block_on(async {
         let t0 = Instant::now();
-        loop {
-            let d = sh.discovery();
-            if d.reader_count(PING) >= 1 && d.writer_count(PONG) >= 1 {
-                break;
-            }
+        while !server_found(&sh, server, t0)? {
             if interrupted() {
                 return Ok(None);
-            }
-            if let Some(st) = server[0].reap(false) {
-                bail!("the echo server {}", launch::describe(&st));
-            }
-            if t0.elapsed() > Duration::from_secs(30) {
-                bail!("the echo server was not discovered within 30 s");
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }

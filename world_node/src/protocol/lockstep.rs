@@ -250,30 +250,20 @@ impl Lockstep {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::testing::session;
+    use crate::protocol::testing::{fail_safe_ticks, session, T, U};
     use crate::roster::Reject;
 
-    const T: Timeouts = Timeouts {
-        startup: Duration::from_secs(60),
-        tick: Duration::from_secs(10),
-    };
-    const U: Vector6<f64> = Vector6::new(0.0, 0.0, 98.1, 0.0, 0.0, 0.0);
-
-    fn fail_safe_ticks(s: &Session) -> Vec<u64> {
-        s.roster
-            .faults()
-            .fail_safe_ticks
-            .iter()
-            .map(|c| c.ticks)
-            .collect()
+    /// The test session, a lockstep protocol started now at `max_rate`, an empty outbox.
+    fn start(max_rate: f64) -> (Session, Instant, Lockstep, Vec<Action>) {
+        let s = session();
+        let t0 = Instant::now();
+        let p = Lockstep::new(T, max_rate, &s, t0);
+        (s, t0, p, Vec::new())
     }
 
     #[test]
     fn each_tick_waits_for_every_u_then_steps() {
-        let mut s = session();
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, 0.0, &s, t0);
-        let mut out = Vec::new();
+        let (mut s, t0, mut p, mut out) = start(0.0);
         assert!(!p.listening());
         let st = p.advance(&mut s, t0, &mut out).unwrap();
         assert_eq!(out, vec![Action::Publish]);
@@ -295,10 +285,7 @@ mod tests {
 
     #[test]
     fn an_unusable_u_answers_the_tick_with_the_fail_safe_wrench() {
-        let mut s = session();
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, 0.0, &s, t0);
-        let mut out = Vec::new();
+        let (mut s, t0, mut p, mut out) = start(0.0);
         p.advance(&mut s, t0, &mut out).unwrap();
         p.on_offer(0, Offer::Accept(U));
         p.on_offer(1, Offer::Unusable(Reject::NonFinite));
@@ -314,10 +301,7 @@ mod tests {
 
     #[test]
     fn an_agent_without_u_is_lost_at_the_deadline_and_rejoins_with_a_valid_one() {
-        let mut s = session();
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, 0.0, &s, t0);
-        let mut out = Vec::new();
+        let (mut s, t0, mut p, mut out) = start(0.0);
         p.advance(&mut s, t0, &mut out).unwrap();
         p.on_offer(0, Offer::Accept(U));
         p.on_offer(1, Offer::Accept(U));
@@ -354,10 +338,7 @@ mod tests {
 
     #[test]
     fn a_gone_process_is_lost_at_once_and_every_agent_lost_ends_the_run() {
-        let mut s = session();
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, 0.0, &s, t0);
-        let mut out = Vec::new();
+        let (mut s, t0, mut p, mut out) = start(0.0);
         p.advance(&mut s, t0, &mut out).unwrap();
         p.gone.push((2, "it reported FAILED".into()));
         p.on_offer(0, Offer::Accept(U));
@@ -376,10 +357,7 @@ mod tests {
 
     #[test]
     fn the_states_go_again_while_a_tick_stalls() {
-        let mut s = session();
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, 0.0, &s, t0);
-        let mut out = Vec::new();
+        let (mut s, t0, mut p, mut out) = start(0.0);
         let Status::Running { wake } = p.advance(&mut s, t0, &mut out).unwrap() else {
             panic!("running");
         };
@@ -413,10 +391,7 @@ mod tests {
 
     #[test]
     fn max_rate_holds_each_tick_until_its_time() {
-        let mut s = session();
-        let t0 = Instant::now();
-        let mut p = Lockstep::new(T, 100.0, &s, t0);
-        let mut out = Vec::new();
+        let (mut s, t0, mut p, mut out) = start(100.0);
         p.advance(&mut s, t0, &mut out).unwrap();
         for i in 0..3 {
             p.on_offer(i, Offer::Accept(U));

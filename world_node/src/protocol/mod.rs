@@ -16,7 +16,7 @@ use nalgebra::Vector6;
 use ros_shell::node::ClockMode;
 use ros_shell::stats::Phases;
 use std::ops::RangeInclusive;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// What the protocol asks the node to do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -42,27 +42,9 @@ impl Outbox for Vec<Action> {
     }
 }
 
-/// Why the run stopped early.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Abort {
-    Interrupted(i32),
-    Failed(String),
-}
+pub use ros_shell::process::Abort;
 
-impl From<anyhow::Error> for Abort {
-    fn from(e: anyhow::Error) -> Self {
-        Abort::Failed(format!("{e:#}"))
-    }
-}
-
-/// How long the protocols wait.
-#[derive(Debug, Clone, Copy)]
-pub struct Timeouts {
-    /// For every agent's first u.
-    pub startup: Duration,
-    /// Lockstep: for an agent's u of a tick; realtime: without a new u from an agent.
-    pub tick: Duration,
-}
+pub use ros_shell::node::Timeouts;
 
 /// Where a protocol is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,10 +223,30 @@ impl Protocol {
 #[cfg(test)]
 pub(crate) mod testing {
     //! A small run for the protocol tests.
-    use super::Session;
+    use super::{Session, Timeouts};
     use crate::roster::Roster;
     use formation_core::{generate, World};
+    use nalgebra::Vector6;
     use ros_shell::GuidPrefix;
+    use std::time::Duration;
+
+    /// Timeouts that only the tests waiting for them meet.
+    pub const T: Timeouts = Timeouts {
+        startup: Duration::from_secs(60),
+        tick: Duration::from_secs(10),
+    };
+    /// A wrench every agent may send.
+    pub const U: Vector6<f64> = Vector6::new(0.0, 0.0, 98.1, 0.0, 0.0, 0.0);
+
+    /// The ticks each body spent on the fail-safe wrench.
+    pub fn fail_safe_ticks(s: &Session) -> Vec<u64> {
+        s.roster
+            .faults()
+            .fail_safe_ticks
+            .iter()
+            .map(|c| c.ticks)
+            .collect()
+    }
 
     /// Agent i's process.
     pub fn process(i: usize) -> GuidPrefix {

@@ -250,22 +250,7 @@ impl Realtime {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::testing::session;
-
-    const T: Timeouts = Timeouts {
-        startup: Duration::from_secs(60),
-        tick: Duration::from_secs(10),
-    };
-    const U: Vector6<f64> = Vector6::new(0.0, 0.0, 98.1, 0.0, 0.0, 0.0);
-
-    fn fail_safe_ticks(s: &Session) -> Vec<u64> {
-        s.roster
-            .faults()
-            .fail_safe_ticks
-            .iter()
-            .map(|c| c.ticks)
-            .collect()
-    }
+    use crate::protocol::testing::{fail_safe_ticks, session, T, U};
 
     /// A protocol past its start: everyone sent a u of tick 0 at `t0`.
     fn running(s: &mut Session, t0: Instant, max_u_age: u64) -> (Realtime, Vec<Action>) {
