@@ -249,6 +249,56 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     std::env::set_var("FORMATION_STATS", "1");
     launch::install_signal_handlers();
 
+    let distributed = !a.in_process_only;
+    let domain = a.domain.unwrap_or_else(pick_domain);
+    if domain > 232 {
+        bail!("domain {domain} is out of range (0..=232)");
+    }
+    let exe = std::env::current_exe().context("cannot locate the formation executable")?;
+    let bin_dir = match &a.bin_dir {
+        Some(d) => d.clone(),
+        None => exe
+            .parent()
+            .context("the formation executable has no folder")?
+            .to_path_buf(),
+    };
+    let setup = dist::Setup {
+        world_bin: bin_dir.join("world_node"),
+        agent_bin: bin_dir.join("agent_node"),
+        domain,
+        startup_timeout: a.startup_timeout,
+        tick_timeout: a.tick_timeout,
+        run_timeout: Duration::from_secs_f64(a.startup_timeout + 600.0),
+        placement: Placement::new(a.affinity),
+    };
+    let (work, temp_work) = match &a.work_dir {
+        Some(d) => (d.clone(), false),
+        None => (
+            std::env::temp_dir().join(format!("formation-bench-{}", std::process::id())),
+            true,
+        ),
+    };
+
+    if let Some(rounds) = a.loops {
+        std::fs::create_dir_all(&work)
+            .with_context(|| format!("cannot create {}", work.display()))?;
+        let code = pong::compare_loops(&exe, domain, a.pings, rounds, &work, &setup.placement)?;
+        if temp_work {
+            let _ = std::fs::remove_dir_all(&work);
+        }
+        return Ok(code);
+    }
+
+    if distributed {
+        for b in [&setup.world_bin, &setup.agent_bin] {
+            if !b.is_file() {
+                bail!(
+                    "{} not found (cargo build --release -p formation -p world_node -p agent_node; or --in-process-only)",
+                    b.display()
+                );
+            }
+        }
+    }
     let mut cases = Vec::new();
     if !a.no_paper {
         let paper = crate::load_scenario(&a.paper, false)?;
@@ -272,56 +322,6 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             full,
             short,
         });
-    }
-
-    let distributed = !a.in_process_only;
-    let domain = a.domain.unwrap_or_else(pick_domain);
-    if domain > 232 {
-        bail!("domain {domain} is out of range (0..=232)");
-    }
-    let exe = std::env::current_exe().context("cannot locate the formation executable")?;
-    let bin_dir = match &a.bin_dir {
-        Some(d) => d.clone(),
-        None => exe
-            .parent()
-            .context("the formation executable has no folder")?
-            .to_path_buf(),
-    };
-    let setup = dist::Setup {
-        world_bin: bin_dir.join("world_node"),
-        agent_bin: bin_dir.join("agent_node"),
-        domain,
-        startup_timeout: a.startup_timeout,
-        tick_timeout: a.tick_timeout,
-        run_timeout: Duration::from_secs_f64(a.startup_timeout + 600.0),
-        placement: Placement::new(a.affinity),
-    };
-    if distributed {
-        for b in [&setup.world_bin, &setup.agent_bin] {
-            if !b.is_file() {
-                bail!(
-                    "{} not found (cargo build --release -p formation -p world_node -p agent_node; or --in-process-only)",
-                    b.display()
-                );
-            }
-        }
-    }
-    let (work, temp_work) = match &a.work_dir {
-        Some(d) => (d.clone(), false),
-        None => (
-            std::env::temp_dir().join(format!("formation-bench-{}", std::process::id())),
-            true,
-        ),
-    };
-
-    if let Some(rounds) = a.loops {
-        std::fs::create_dir_all(&work)
-            .with_context(|| format!("cannot create {}", work.display()))?;
-        let code = pong::compare_loops(&exe, domain, a.pings, rounds, &work, &setup.placement)?;
-        if temp_work {
-            let _ = std::fs::remove_dir_all(&work);
-        }
-        return Ok(code);
     }
 
     // 1. In-process.

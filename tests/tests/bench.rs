@@ -102,3 +102,40 @@ fn a_small_bench_reports_every_run_and_the_median_one() {
         assert!(a["max_rss_mib"].as_f64().unwrap() > 1.0, "{a}");
     }
 }
+
+/// `formation bench --loops`: the ping-pong on the nodes' poll loop and on tokio, round by
+/// round, each round a full set of round trips (docs/decisions/0001-poll-loop.md). Checks the
+/// shape of the comparison, never which loop is faster.
+#[test]
+fn the_event_loop_comparison_measures_both_loops_every_round() {
+    let dir = scratch("bench-loops");
+    let mut c = netns(&bin("formation"));
+    c.args(["bench", "--loops", "2", "--pings", "100", "--domain", "5"])
+        .arg("--work-dir")
+        .arg(dir.join("work"));
+    let o = run_bounded(&mut c, Duration::from_secs(120), "formation bench --loops");
+    assert!(o.status.success(), "{}", text(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for name in ["mio poll loop (the nodes)", "tokio + ros2-client async"] {
+        let rounds: Vec<Vec<f64>> = stdout
+            .lines()
+            .filter(|l| l.starts_with(name) && !l.contains("median"))
+            .map(|l| {
+                l[name.len()..]
+                    .split_whitespace()
+                    .map(|x| x.parse().unwrap())
+                    .collect()
+            })
+            .collect();
+        assert_eq!(rounds.len(), 2, "{name}: one row per round:\n{stdout}");
+        for (k, r) in rounds.iter().enumerate() {
+            // round, p50, p90, p99: quantiles of real round trips, in order
+            assert_eq!(r[0], (k + 1) as f64, "{stdout}");
+            assert!(r[1] > 0.0 && r[1] <= r[2] && r[2] <= r[3], "{stdout}");
+        }
+        assert!(
+            stdout.contains(&format!("{name}: median of the round medians")),
+            "{stdout}"
+        );
+    }
+}

@@ -48,16 +48,30 @@ impl Loop {
 const SERVE_FOR: Duration = Duration::from_secs(600);
 const STOP_CHECK: Duration = Duration::from_millis(200);
 
+/// One end of the async ping-pong: its node, a subscription of `take` and a publisher of `send`
+/// on ros2-client's async API, and a current-thread tokio runtime to await them on.
+type AsyncEnd = (
+    Shell,
+    ros_shell::ros2_client::Subscription<AgentState>,
+    ros_shell::ros2_client::Publisher<AgentState>,
+    tokio::runtime::Runtime,
+);
+
+fn async_end(node: &str, domain: u16, take: &str, send: &str) -> Result<AsyncEnd> {
+    let mut sh = Shell::new(node, domain)?;
+    let sub = sh.ros2_subscription::<AgentState>(take, qos::control())?;
+    let publ = sh.ros2_publisher::<AgentState>(send, qos::control())?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()?;
+    Ok((sh, sub, publ, rt))
+}
+
 /// The echo server on tokio (`formation bench --pong-async`), until SIGTERM/SIGINT.
 pub fn serve_async() -> Result<i32> {
     ros_shell::install_signal_handlers();
     let domain = ros_shell::domain_id_from_env()?;
-    let mut sh = Shell::new("bench_pong", domain)?;
-    let sub = sh.ros2_subscription::<AgentState>(PING, qos::control())?;
-    let publ = sh.ros2_publisher::<AgentState>(PONG, qos::control())?;
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_time()
-        .build()?;
+    let (_sh, sub, publ, rt) = async_end("bench_pong", domain, PING, PONG)?;
     rt.block_on(async {
         let t0 = Instant::now();
         while !ros_shell::stop_requested() && t0.elapsed() < SERVE_FOR {
@@ -222,12 +236,7 @@ fn ping(server: &mut [Child], domain: u16, count: usize) -> Result<Option<PingPo
 /// [`ping`] on a current-thread tokio runtime with ros2-client's async API.
 fn ping_async(server: &mut [Child], domain: u16, count: usize) -> Result<Option<PingPong>> {
     let interrupted = || SIGNALLED.load(Ordering::SeqCst) != 0;
-    let mut sh = Shell::new("bench_ping", domain)?;
-    let sub = sh.ros2_subscription::<AgentState>(PONG, qos::control())?;
-    let publ = sh.ros2_publisher::<AgentState>(PING, qos::control())?;
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_time()
-        .build()?;
+    let (sh, sub, publ, rt) = async_end("bench_ping", domain, PONG, PING)?;
     rt.block_on(async {
         let t0 = Instant::now();
         while !server_found(&sh, server, t0)? {
