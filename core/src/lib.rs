@@ -21,6 +21,7 @@ pub mod generate;
 pub mod geometry;
 pub mod grid;
 pub mod monitor;
+pub mod observe;
 pub mod potential;
 pub mod reference;
 pub mod run;

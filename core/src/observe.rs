@@ -1,0 +1,327 @@
+//! A body's state from what a plant, a simulator or a motion-capture system publishes: a pose
+//! (position and unit quaternion) with or without a twist, at a stamp.
+//!
+//! The conventions are ROS's (REP 103, REP 105): the pose is of the body frame in a fixed
+//! world frame (ENU, z up, which is the paper's inertial frame: gravity along -z); a twist
+//! that comes with it (`nav_msgs/Odometry`) is in the body (child) frame. The controller's state
+//! ([`AgentState`]) holds the Euler angles `q = [phi, theta, psi]` of `R = Rx Ry Rz`
+//! ([`crate::geometry`]), unwrapped: `phi` and `psi` are continued across +-pi so that they never
+//! jump, and the linear and angular velocities in the world frame.
+//!
+//! Without a twist (`geometry_msgs/PoseStamped`), [`Differentiator`] estimates the velocities by
+//! finite differences of consecutive poses, smoothed by a first-order low-pass filter.
+//!
+//! [`Observer`] checks every sample first: a stamp that does not advance, a non-finite number or
+//! a quaternion far from unit length is refused and counted, never turned into a state.
+
+use crate::geometry;
+use crate::state::AgentState;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
+use std::f64::consts::TAU;
+
+/// One sample of a body as a plant publishes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Time of the sample [s] (the message's header stamp).
+    pub t: f64,
+    /// Position of the body in the world frame [m].
+    pub position: Vector3<f64>,
+    /// Orientation of the body in the world frame, `(w, x, y, z)`.
+    pub orientation: [f64; 4],
+    /// Linear and angular velocity in the body frame (`nav_msgs/Odometry`'s twist), if given.
+    pub twist: Option<Vector6<f64>>,
+}
+
+/// Why a sample was not turned into a state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Refusal {
+    /// Its stamp is not later than the last accepted one (a duplicate, out of order, or a
+    /// clock that went backwards).
+    Stale,
+    /// A NaN or infinite number.
+    NotFinite,
+    /// A quaternion whose norm is not within [`QUATERNION_NORM_TOLERANCE`] of 1.
+    NotUnit,
+}
+
+/// How far from 1 a quaternion's norm may be (it is normalised after the check).
+pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+
+/// Euler angles `[phi, theta, psi]` of `R = Rx(phi) Ry(theta) Rz(psi)`, with
+/// `phi, psi` in (-pi, pi] and `theta` in [-pi/2, pi/2]: the inverse of
+/// [`geometry::rotation`] away from `theta = +-pi/2`.
+pub fn euler_from_rotation(r: &Matrix3<f64>) -> Vector3<f64> {
+    // R = [[ct cp', -ct sp', st], [.., .., -sf ct], [.., .., cf ct]] with f = phi, p' = psi.
+    let theta = r[(0, 2)].atan2((r[(1, 2)].powi(2) + r[(2, 2)].powi(2)).sqrt());
+    let phi = (-r[(1, 2)]).atan2(r[(2, 2)]);
+    let psi = (-r[(0, 1)]).atan2(r[(0, 0)]);
+    Vector3::new(phi, theta, psi)
+}
+
+/// The rotation of a unit quaternion `(w, x, y, z)`.
+fn rotation_of(q: &[f64; 4]) -> Matrix3<f64> {
+    let u = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    u.to_rotation_matrix().into_inner()
+}
+
+/// `angle + 2 pi k` closest to `reference`.
+fn continue_angle(angle: f64, reference: f64) -> f64 {
+    angle + TAU * ((reference - angle) / TAU).round()
+}
+
+/// The Euler angles of `r`, continued from `previous` (the last unwrapped angles of the same
+/// body): `phi` and `psi` move by less than pi between samples and never jump by 2 pi.
+pub fn unwrapped_euler(r: &Matrix3<f64>, previous: Option<&Vector3<f64>>) -> Vector3<f64> {
+    let q = euler_from_rotation(r);
+    match previous {
+        None => q,
+        Some(p) => Vector3::new(continue_angle(q[0], p[0]), q[1], continue_angle(q[2], p[2])),
+    }
+}
+
+/// The world-frame velocities `[pdot; omega]` of a body-frame twist at rotation `r` (REP 105:
+/// Odometry's twist is in the child frame).
+pub fn world_velocity(r: &Matrix3<f64>, twist: &Vector6<f64>) -> Vector6<f64> {
+    let v = r * twist.fixed_rows::<3>(0);
+    let w = r * twist.fixed_rows::<3>(3);
+    Vector6::new(v[0], v[1], v[2], w[0], w[1], w[2])
+}
+
+/// Velocities from consecutive poses: finite differences smoothed by a first-order low-pass
+/// filter of time constant `tau` (`x += a (d - x)`, `a = dt / (tau + dt)`), for the linear
+/// velocity and for the angular velocity (the world-frame rotation vector of
+/// `R_k R_{k-1}^T` over `dt`). The first pose gives zero velocities (Problem 1 starts at rest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Differentiator {
+    tau: f64,
+    last: Option<(f64, Vector3<f64>, Matrix3<f64>)>,
+    v: Vector6<f64>,
+}
+
+impl Differentiator {
+    /// A filter of time constant `tau` [s] (0: raw finite differences).
+    pub fn new(tau: f64) -> Differentiator {
+        Differentiator {
+            tau: tau.max(0.0),
+            last: None,
+            v: Vector6::zeros(),
+        }
+    }
+
+    /// The estimate after the pose `(p, r)` at time `t` (later than the last one).
+    pub fn update(&mut self, t: f64, p: &Vector3<f64>, r: &Matrix3<f64>) -> Vector6<f64> {
+        if let Some((t0, p0, r0)) = self.last {
+            let dt = t - t0;
+            if dt > 0.0 {
+                let lin = (p - p0) / dt;
+                let delta = Rotation3::from_matrix_unchecked(r * r0.transpose());
+                let ang = delta.scaled_axis() / dt;
+                let d = Vector6::new(lin[0], lin[1], lin[2], ang[0], ang[1], ang[2]);
+                let a = dt / (self.tau + dt);
+                self.v += a * (d - self.v);
+            }
+        }
+        self.last = Some((t, *p, *r));
+        self.v
+    }
+}
+
+/// One body's observer: checks each sample, keeps the Euler angles continuous, and takes the
+/// velocities from the twist or, without one, from a [`Differentiator`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observer {
+    last_t: Option<f64>,
+    last: Option<AgentState>,
+    diff: Differentiator,
+}
+
+impl Observer {
+    /// An observer whose velocity estimate (for samples without a twist) has time constant
+    /// `tau` [s].
+    pub fn new(tau: f64) -> Observer {
+        Observer {
+            last_t: None,
+            last: None,
+            diff: Differentiator::new(tau),
+        }
+    }
+
+    /// The body's state after `s`, or why `s` was refused (the observer is then unchanged).
+    pub fn observe(&mut self, s: &Sample) -> Result<AgentState, Refusal> {
+        let finite = s.t.is_finite()
+            && s.position.iter().all(|x| x.is_finite())
+            && s.orientation.iter().all(|x| x.is_finite())
+            && s.twist.is_none_or(|w| w.iter().all(|x| x.is_finite()));
+        if !finite {
+            return Err(Refusal::NotFinite);
+        }
+        if self.last_t.is_some_and(|t| s.t <= t) {
+            return Err(Refusal::Stale);
+        }
+        let norm = s.orientation.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+            return Err(Refusal::NotUnit);
+        }
+        let r = rotation_of(&s.orientation);
+        let q = unwrapped_euler(&r, self.last.as_ref().map(|a| a.angles()).as_ref());
+        let v = match &s.twist {
+            Some(tw) => {
+                self.diff.update(s.t, &s.position, &r);
+                world_velocity(&r, tw)
+            }
+            None => self.diff.update(s.t, &s.position, &r),
+        };
+        let p = s.position;
+        let state = AgentState {
+            x: Vector6::new(p[0], p[1], p[2], q[0], q[1], q[2]),
+            v,
+        };
+        self.last_t = Some(s.t);
+        self.last = Some(state);
+        Ok(state)
+    }
+
+    /// The last accepted state.
+    pub fn last(&self) -> Option<&AgentState> {
+        self.last.as_ref()
+    }
+}
+
+/// The pose sample a plant would publish for `state` at time `t`: its quaternion
+/// ([`geometry::quaternion`]) and, with `twist`, the body-frame twist (`R^T pdot`,
+/// `R^T omega`). The inverse of [`Observer::observe`] up to the unwrapping of the angles.
+pub fn sample_of(t: f64, state: &AgentState, twist: bool) -> Sample {
+    let r = geometry::rotation(&state.angles());
+    let v = r.transpose() * state.linear_velocity();
+    let w = r.transpose() * state.angular_velocity();
+    Sample {
+        t,
+        position: state.position(),
+        orientation: geometry::quaternion(&state.angles()),
+        twist: twist.then(|| Vector6::new(v[0], v[1], v[2], w[0], w[1], w[2])),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn angles() -> impl Strategy<Value = Vector3<f64>> {
+        (-3.1..3.1f64, -1.5..1.5f64, -3.1..3.1f64).prop_map(|(a, b, c)| Vector3::new(a, b, c))
+    }
+
+    fn vec3(m: f64) -> impl Strategy<Value = Vector3<f64>> {
+        (-m..m, -m..m, -m..m).prop_map(|(a, b, c)| Vector3::new(a, b, c))
+    }
+
+    proptest! {
+        /// The Euler angles read back from the quaternion a plant publishes are the ones it
+        /// was given (in the principal ranges, away from the pitch singularity).
+        #[test]
+        fn euler_angles_read_back_from_the_quaternion(q in angles()) {
+            let r = rotation_of(&geometry::quaternion(&q));
+            let back = euler_from_rotation(&r);
+            prop_assert!((back - q).amax() < 1e-9, "{q} -> {back}");
+            prop_assert!((geometry::rotation(&back) - geometry::rotation(&q)).amax() < 1e-12);
+        }
+
+        /// Odometry's body-frame twist becomes the world-frame velocities the controller
+        /// uses, and the pose its position and angles: a state survives the trip through the
+        /// sample a plant publishes.
+        #[test]
+        fn a_state_survives_the_trip_through_odometry(
+            q in angles(), p in vec3(10.0), v in vec3(3.0), w in vec3(3.0)
+        ) {
+            let st = AgentState {
+                x: Vector6::new(p[0], p[1], p[2], q[0], q[1], q[2]),
+                v: Vector6::new(v[0], v[1], v[2], w[0], w[1], w[2]),
+            };
+            let mut o = Observer::new(0.0);
+            let back = o.observe(&sample_of(1.0, &st, true)).unwrap();
+            prop_assert!((back.x - st.x).amax() < 1e-9, "{} vs {}", back.x, st.x);
+            prop_assert!((back.v - st.v).amax() < 1e-9, "{} vs {}", back.v, st.v);
+        }
+
+        /// A body spinning about z (and rolling) through many turns: the observed phi and psi
+        /// follow it continuously, never jumping by 2 pi at +-pi.
+        #[test]
+        fn unwrapped_angles_follow_many_turns(
+            q0 in angles(), rate in (-20.0..20.0f64, -20.0..20.0f64), steps in 50..400usize
+        ) {
+            let dt = 0.01;
+            let mut o = Observer::new(0.0);
+            for k in 0..steps {
+                let t = k as f64 * dt;
+                let q = Vector3::new(q0[0] + rate.0 * t, q0[1], q0[2] + rate.1 * t);
+                let st = AgentState { x: Vector6::new(0.0, 0.0, 0.0, q[0], q[1], q[2]), v: Vector6::zeros() };
+                let got = o.observe(&sample_of(t, &st, false)).unwrap();
+                // the first sample is in the principal range; from then on it is continued
+                let shift = q - got.angles();
+                let k0 = (shift[0] / TAU).round();
+                let k2 = (shift[2] / TAU).round();
+                prop_assert!((shift[0] - k0 * TAU).abs() < 1e-9);
+                prop_assert!((shift[2] - k2 * TAU).abs() < 1e-9);
+                if k > 0 {
+                    // the same offset as at the first sample: no jump since
+                    let first = q0 - euler_from_rotation(&geometry::rotation(&q0));
+                    prop_assert!((shift[0] - first[0]).abs() < 1e-9, "phi jumped at step {k}");
+                    prop_assert!((shift[2] - first[2]).abs() < 1e-9, "psi jumped at step {k}");
+                }
+            }
+        }
+
+        /// Without a twist, a body moving and turning at constant rates: the filtered finite
+        /// differences converge to the true world-frame velocities.
+        #[test]
+        fn the_estimate_converges_to_constant_velocities(
+            q0 in angles(), v in vec3(2.0), axis in vec3(1.0), speed in -3.0..3.0f64
+        ) {
+            prop_assume!(axis.norm() > 0.1);
+            let w = axis.normalize() * speed;
+            let dt = 0.01;
+            let r0 = geometry::rotation(&q0);
+            let mut o = Observer::new(0.05);
+            let mut last = None;
+            for k in 0..200 {
+                let t = k as f64 * dt;
+                let r = Rotation3::from_scaled_axis(w * t).into_inner() * r0;
+                let q = euler_from_rotation(&r);
+                prop_assume!(q[1].abs() < 1.5);
+                let st = AgentState { x: Vector6::new(v[0] * t, v[1] * t, v[2] * t, q[0], q[1], q[2]), v: Vector6::zeros() };
+                last = Some(o.observe(&sample_of(t, &st, false)).unwrap());
+            }
+            let est = last.unwrap().v;
+            let truth = Vector6::new(v[0], v[1], v[2], w[0], w[1], w[2]);
+            prop_assert!((est - truth).amax() < 1e-6, "{est} vs {truth}");
+        }
+    }
+
+    #[test]
+    fn stale_broken_and_non_unit_samples_are_refused_and_change_nothing() {
+        let st = AgentState::at_rest(Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.1, 0.2, 0.3));
+        let mut o = Observer::new(0.05);
+        o.observe(&sample_of(1.0, &st, true)).unwrap();
+        let before = o.clone();
+        assert_eq!(o.observe(&sample_of(1.0, &st, true)), Err(Refusal::Stale));
+        assert_eq!(o.observe(&sample_of(0.5, &st, true)), Err(Refusal::Stale));
+        let mut nan = sample_of(2.0, &st, true);
+        nan.position[1] = f64::NAN;
+        assert_eq!(o.observe(&nan), Err(Refusal::NotFinite));
+        let mut inf = sample_of(2.0, &st, true);
+        inf.twist = Some(Vector6::repeat(f64::INFINITY));
+        assert_eq!(o.observe(&inf), Err(Refusal::NotFinite));
+        let mut zero = sample_of(2.0, &st, true);
+        zero.orientation = [0.0; 4];
+        assert_eq!(o.observe(&zero), Err(Refusal::NotUnit));
+        let mut long = sample_of(2.0, &st, true);
+        long.orientation = long.orientation.map(|x| x * 1.01);
+        assert_eq!(o.observe(&long), Err(Refusal::NotUnit));
+        assert_eq!(o, before, "a refused sample leaves no trace");
+        // a slightly denormalised quaternion (float noise of a driver) is fine
+        let mut noisy = sample_of(2.0, &st, true);
+        noisy.orientation = noisy.orientation.map(|x| x * (1.0 + 1e-6));
+        let got = o.observe(&noisy).unwrap();
+        assert!((got.x - st.x).amax() < 1e-9);
+    }
+}
