@@ -365,9 +365,9 @@ impl Wire {
                     Ok(_) => {}
                     Err(code) => {
                         return Err(Abort::Failed(format!(
-                                "the world announces clock code {code}, which this agent does not know \
-                                 (1 lockstep, 2 realtime): is it another version?"
-                            )));
+                            "the world announces clock code {code}, which this agent does not \
+                             know (1 lockstep, 2 realtime): is it another version?"
+                        )));
                     }
                 },
                 _ => {}

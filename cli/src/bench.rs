@@ -14,6 +14,9 @@
 //! Prints tables on stdout (progress on stderr) and, with `--json FILE`, the figures as JSON.
 //! `--in-process-only` gives the quick in-process numbers. docs/benchmarks.md explains every
 //! column and holds measured results.
+//!
+//! Over 600 lines with its tests (about 520 without): the bench's arguments and its one run
+//! sequence; the parts live in `bench/` (report, dist, pong, layer, realtime, stats, table).
 
 mod dist;
 mod layer;

@@ -8,6 +8,9 @@
 //! * connectivity `min over edges min(d_i, d_j) - ||p_i - p_j||`;
 //! * singularity `pi/2 - max |theta_i|`;
 //! * formation: `max over edges ||x_i - x_j - x_ij,des||` at the final time, below the tolerance.
+//!
+//! Over 600 lines with its tests (under 600 without): the six specs are checked in one pass over
+//! the states of a step, so they stay in one file.
 
 use crate::grid::{CellGrid, Grid, GRID_MIN_AGENTS};
 use crate::scenario::Scenario;
