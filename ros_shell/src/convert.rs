@@ -5,7 +5,7 @@ use crate::clock::{header, TickClock};
 use formation_core::control::{GradientTerm, Observation};
 use formation_core::safety::{Action, Constraint};
 use formation_core::safety_log::Record;
-use formation_core::{geometry, AgentId, AgentState};
+use formation_core::{geometry, observe, AgentId, AgentState};
 use formation_msgs::formation_msgs as fm;
 use formation_msgs::geometry_msgs::{Vector3, Wrench, WrenchStamped};
 use nalgebra::Vector6;
@@ -281,9 +281,82 @@ pub fn odometry(
     }
 }
 
+/// The pose sample of a `nav_msgs/Odometry` (pose in the world frame, twist in the child
+/// frame, REP 105), for [`formation_core::observe::Observer`].
+pub fn sample_of_odometry(m: &formation_msgs::nav_msgs::Odometry) -> observe::Sample {
+    let t = &m.twist.twist;
+    let mut s = sample_of_pose(m.header.stamp, &m.pose.pose);
+    s.twist = Some(nalgebra::Vector6::new(
+        t.linear.x,
+        t.linear.y,
+        t.linear.z,
+        t.angular.x,
+        t.angular.y,
+        t.angular.z,
+    ));
+    s
+}
+
+/// The pose sample of a `geometry_msgs/PoseStamped` (no twist: the observer estimates the
+/// velocities).
+pub fn sample_of_pose_stamped(m: &formation_msgs::geometry_msgs::PoseStamped) -> observe::Sample {
+    sample_of_pose(m.header.stamp, &m.pose)
+}
+
+fn sample_of_pose(
+    stamp: formation_msgs::builtin_interfaces::Time,
+    pose: &formation_msgs::geometry_msgs::Pose,
+) -> observe::Sample {
+    let (p, q) = (&pose.position, &pose.orientation);
+    observe::Sample {
+        t: stamp.as_secs_f64(),
+        position: nalgebra::Vector3::new(p.x, p.y, p.z),
+        orientation: [q.w, q.x, q.y, q.z],
+        twist: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What `/world` publishes on `/agent_<i>/odom` reads back, through the observer that a
+    /// per-robot state source uses, as the state the world integrated: the frames of
+    /// `odometry` and of `observe` agree (REP 105), with and without the twist.
+    #[test]
+    fn the_worlds_odometry_reads_back_as_its_state() {
+        let clock = TickClock::new(0.01).unwrap();
+        let x = [1.0, -2.0, 3.0, 3.0, -1.2, -3.1];
+        let v = [0.5, -0.25, 0.125, 1.5, -2.0, 0.75];
+        let m = odometry(clock.stamp(7), "agent_1", &x, &v);
+        let mut o = formation_core::observe::Observer::new(0.0);
+        let st = o.observe(&sample_of_odometry(&m)).unwrap();
+        for k in 0..6 {
+            assert!(
+                (st.x[k] - x[k]).abs() < 1e-12,
+                "x[{k}]: {} vs {}",
+                st.x[k],
+                x[k]
+            );
+            assert!(
+                (st.v[k] - v[k]).abs() < 1e-12,
+                "v[{k}]: {} vs {}",
+                st.v[k],
+                v[k]
+            );
+        }
+        let pose = formation_msgs::geometry_msgs::PoseStamped {
+            header: m.header.clone(),
+            pose: m.pose.pose,
+        };
+        let s = sample_of_pose_stamped(&pose);
+        assert_eq!(s.twist, None);
+        assert!((s.t - 0.07).abs() < 1e-12);
+        let st = formation_core::observe::Observer::new(0.0)
+            .observe(&s)
+            .unwrap();
+        assert!((st.x - nalgebra::Vector6::from_row_slice(&x)).amax() < 1e-12);
+    }
 
     /// The world's clock mode reads back from its status; other statuses announce none, and a
     /// code this build does not know is an error, not a guess.
