@@ -178,14 +178,16 @@ enclave world "$pub" "$sub"
 # /agent_<id> (agent_node/src/main.rs): publishes its own gradient_terms, wrench and status, its
 # term for each other agent t on t's inbox /agent_<t>/incoming_terms, and its safety report on
 # the shared /safety_reports (the world takes each agent's report only from that agent's
-# controller process); reads /world/states, /world/status and its own inbox
-# /agent_<id>/incoming_terms. Nothing else: another agent's wrench, status or gradient_terms, any
-# state, /clock and every world topic stay closed to it.
+# controller process); reads /world/states, /world/status, its own inbox
+# /agent_<id>/incoming_terms, and every body's odometry (--state-source odometry: the same
+# states /world/states carries). Nothing else: another agent's
+# wrench, status or gradient_terms, /clock and every other world topic stay closed to it.
 for id in $ids; do
   pub="${common_pub[*]} rt/agent_$id/gradient_terms rt/agent_$id/wrench rt/agent_$id/status rt/safety_reports"
   sub="${common_sub[*]} rt/world/states rt/world/status rt/agent_$id/incoming_terms"
   for j in $ids; do
     [ "$j" = "$id" ] || pub+=" rt/agent_$j/incoming_terms"
+    sub+=" rt/agent_$j/odom"
   done
   pub+=" $(services "rr/agent_$id" Reply | tr '\n' ' ')"
   sub+=" $(services "rq/agent_$id" Request | tr '\n' ' ')"

@@ -20,6 +20,7 @@ use formation_msgs::formation_msgs::{
     AgentStates, GradientTerm as TermMsg, GradientTerms, NodeStatus, SafetyReport,
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
+use formation_msgs::nav_msgs::Odometry;
 use log::{debug, error, info, warn};
 use protocol::{Abort, Action, Outbox, Protocol};
 use ros_shell::convert as cv;
@@ -28,12 +29,14 @@ use ros_shell::node::{self as nd, ClockMode, NodeArgs};
 use ros_shell::process::exit;
 use ros_shell::ros_args::RosArgs;
 use ros_shell::{qos, Pub, Shell, Sub, TickClock};
+use source::StateSource;
 use std::time::{Duration, Instant};
 
 mod agent;
 mod inbox;
 mod params;
 mod protocol;
+mod source;
 mod startup;
 
 #[derive(Parser, Debug)]
@@ -51,6 +54,11 @@ struct Args {
     /// state this agent computes from) are left out of the sum.
     #[arg(long, default_value_t = 5)]
     max_terms_age: u64,
+    /// Where the bodies' states come from: `world` (`/world/states`) or `odometry`
+    /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, realtime only; docs/distributed.md,
+    /// "State sources").
+    #[arg(long, value_enum, default_value = "world")]
+    state_source: StateSource,
     /// Testing only: corrupt one outgoing message, `KIND@TICK` with KIND one of nan-u, inf-u,
     /// huge-u (u_i times 1e12), nan-terms, or kill (SIGKILL itself when the states of TICK are
     /// in) (repeatable). Shows what the others do about it.
@@ -135,8 +143,13 @@ struct Wire {
     to_pubs: Vec<Option<Pub<GradientTerms>>>,
     wrench_pub: Pub<WrenchStamped>,
     status_pub: Pub<NodeStatus>,
-    /// `/world/states`: every agent's state of a tick, in `s.agents` order.
+    /// `/world/states`: every agent's state of a tick, in `s.agents` order (read and dropped
+    /// with a per-body source: the world's handshake counts its readers).
     states_sub: Sub<AgentStates>,
+    /// `--state-source`, and with a per-body source its subscriptions and observers.
+    source: StateSource,
+    odom_subs: Vec<Sub<Odometry>>,
+    bodies: Option<source::Bodies>,
     /// `/agent_<me>/incoming_terms`: the terms addressed to me, one message per sender.
     incoming: Sub<GradientTerms>,
     world_status: Sub<NodeStatus>,
@@ -176,7 +189,15 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
     let (params, set) = params::agent_params(args, &s, idx, domain, &ros).map_err(bad)?;
     let sh = Shell::with_ros_args(&names::agent_node(args.id), domain, ros, Some(params))?;
+    if args.state_source != StateSource::World && args.node.clock != ClockMode::Realtime {
+        return Err(Abort::BadInput(format!(
+            "--state-source {:?} runs realtime only (a per-body source has no lockstep tick): \
+             add --clock realtime",
+            args.state_source
+        )));
+    }
     let mut wire = Wire::new(sh, &s, clock, args.node.clock, idx)?;
+    wire.use_source(args.state_source)?;
     wire.faults = args.inject_fault.clone();
     let mut a = Agent::new(
         s,
@@ -295,6 +316,9 @@ impl Wire {
             wrench_pub,
             status_pub,
             states_sub,
+            source: StateSource::World,
+            odom_subs: Vec::new(),
+            bodies: None,
             incoming,
             world_status,
             safety_pub: None,
@@ -308,13 +332,48 @@ impl Wire {
         })
     }
 
-    /// The run: samples from DDS into the protocol, its actions out, until the world ends it.
+    /// With a per-body source: its subscriptions and observers.
+    fn use_source(&mut self, source: StateSource) -> anyhow::Result<()> {
+        self.source = source;
+        let Some(leaf) = source.leaf() else {
+            return Ok(());
+        };
+        for &id in &self.ids.clone() {
+            let t = agent_topic(id, leaf);
+            self.odom_subs
+                .push(self.sh.subscription(&t, qos::best_effort())?);
+        }
+        // Odometry carries the twist: the observers estimate nothing.
+        self.bodies = Some(source::Bodies::new(&self.ids, self.clock, 0.0));
+        Ok(())
+    }
+
+    /// Every body's new samples into the protocol (a per-body source).
+    fn take_bodies(&mut self, p: &mut Protocol) -> Result<(), Abort> {
+        let Some(bodies) = self.bodies.as_mut() else {
+            return Ok(());
+        };
+        for (j, sub) in self.odom_subs.iter().enumerate() {
+            for m in sub.take_all()? {
+                if let Some(st) = bodies.observe(j, &cv::sample_of_odometry(&m)) {
+                    p.on_body(j, st, Instant::now());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The run: samples from DDS into the protocol, its actions out, until the world ends it
+    /// (or, with a per-body source, until this agent answered the run's last tick).
     fn drive(&mut self, a: &mut Agent, p: &mut Protocol) -> Result<End, Abort> {
         loop {
             check_stop()?;
             for (m, writer) in self.states_sub.take_all_from()? {
-                p.on_states(a, m, writer, Instant::now());
+                if self.source == StateSource::World {
+                    p.on_states(a, m, writer, Instant::now());
+                }
             }
+            self.take_bodies(p)?;
             for (m, writer) in self.incoming.take_all_from()? {
                 p.on_terms(a, m, writer, Instant::now());
             }
@@ -325,6 +384,10 @@ impl Wire {
             let wake = p.advance(a, Instant::now(), self)?;
             if a.answered > 0 && a.last_tick + 1 >= a.s.ticks() {
                 self.send_safety_report(a);
+                if self.source != StateSource::World {
+                    p.report(a);
+                    return Ok(End::Done);
+                }
             }
             self.sh.wait_until(wake)?;
         }
@@ -422,6 +485,7 @@ impl Wire {
                 "terms_resent": p.map_or(0, Protocol::terms_resent),
                 "u_resent": self.u_resent,
                 "lines_opened": self.lines_opened,
+                "source_refused": self.bodies.as_ref().map_or(0, |b| b.refused.total()),
                 "safety_acted": a.safety.iter().filter(|r| r.acted()).count(),
                 "safety_uncertified": a.uncertified,
             }),

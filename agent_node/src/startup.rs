@@ -3,7 +3,7 @@
 
 use crate::agent::Agent;
 use crate::protocol::Abort;
-use crate::{check_stop, End, Wire};
+use crate::{check_stop, End, StateSource, Wire};
 use formation_msgs::formation_msgs::NodeStatus;
 use log::info;
 use ros_shell::names::{self, agent_topic};
@@ -73,9 +73,21 @@ impl Wire {
         let d = self.sh.discovery();
         let mut missing = Vec::new();
         let r = |t: String| self.sh.resolve(&t);
-        let t = r(names::WORLD_STATES.to_string());
-        if d.writer_count(&t) < 1 {
-            missing.push(format!("writer of {t}"));
+        match self.source.leaf() {
+            None => {
+                let t = r(names::WORLD_STATES.to_string());
+                if d.writer_count(&t) < 1 {
+                    missing.push(format!("writer of {t}"));
+                }
+            }
+            Some(leaf) => {
+                for &id in &self.ids {
+                    let t = r(agent_topic(id, leaf));
+                    if d.writer_count(&t) < 1 {
+                        missing.push(format!("writer of {t}"));
+                    }
+                }
+            }
         }
         for &id in self.ids.iter().filter(|&&id| id != self.me) {
             let t = r(agent_topic(id, names::INCOMING_TERMS));
@@ -90,12 +102,16 @@ impl Wire {
         }
         for leaf in [names::WRENCH, names::STATUS] {
             let t = r(agent_topic(self.me, leaf));
-            if d.reader_count(&t) < 1 {
+            // only world_node reads the status topics
+            let needed = leaf == names::WRENCH || self.source == StateSource::World;
+            if needed && d.reader_count(&t) < 1 {
                 missing.push(format!("reader of {t}"));
             }
         }
+        // A plant other than world_node has no /world/status; the agent then ends the run on
+        // its last tick.
         let t = r(names::WORLD_STATUS.to_string());
-        if d.writer_count(&t) < 1 {
+        if self.source == StateSource::World && d.writer_count(&t) < 1 {
             missing.push(format!("writer of {t}"));
         }
         missing

@@ -81,6 +81,11 @@ pub struct LaunchArgs {
     /// `paper` (Theorem 1 exactly as printed). The nodes then run on OUT/scenario.input.yaml.
     #[arg(long, value_parser = crate::generate::parse_law)]
     pub law: Option<formation_core::scenario::Law>,
+    /// Where the agents take the bodies' states from: `world` (`/world/states`) or `odometry`
+    /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, which needs `--clock realtime`;
+    /// docs/distributed.md, "State sources").
+    #[arg(long, value_parser = ["world", "odometry"], default_value = "world")]
+    pub state_source: String,
 }
 
 /// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
@@ -400,9 +405,18 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     let started = Instant::now();
     let ros_params = parse_params(&args.params)?;
     let placement = Placement::new(args.affinity);
+    if args.state_source != "world" && args.clock != ClockMode::Realtime {
+        bail!(
+            "--state-source {} runs realtime only (a per-body source has no lockstep tick): add --clock realtime",
+            args.state_source
+        );
+    }
     let agent_args = |id: u32| {
         let mut aargs = common.clone();
         aargs.extend(["--id".to_string(), id.to_string()]);
+        if args.state_source != "world" {
+            aargs.extend(["--state-source".to_string(), args.state_source.clone()]);
+        }
         aargs.extend(ros_params_for(&ros_params, &format!("agent_{id}")));
         aargs
     };

@@ -225,6 +225,46 @@ fn realtime_paper_at_100_hz_converges() {
     );
 }
 
+/// The agents on the per-body state source (`--state-source odometry`): each takes every
+/// body's `nav_msgs/Odometry` from `/agent_<j>/odom` (here `world_node`'s, the plant) through
+/// `formation_core::observe`, not `/world/states`. The formation converges with every spec
+/// held, no sample is refused, and a lockstep run with that source is refused up front.
+#[test]
+fn realtime_agents_on_odometry_converge_with_every_spec_held() {
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("launch-paper-odometry");
+    let paper = paper_with_t_final(&dir, 12.0);
+    let out = dir.join("out");
+    let o = launch(
+        &paper,
+        &out,
+        &[
+            "--clock",
+            "realtime",
+            "--state-source",
+            "odometry",
+            "--quiet",
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(o.status.success(), "odometry launch failed:\n{}", text(&o));
+    let s = summary(&out);
+    assert_eq!(s["clock"], "realtime");
+    assert_converged(&s, 1e-3);
+    for id in 1..=4 {
+        let extra = stats_extra(&out.join(format!("logs/agent_{id}.log")));
+        assert_eq!(extra["source_refused"], 0, "agent {id}: {extra}");
+    }
+    let o = launch(
+        &paper,
+        &dir.join("lockstep"),
+        &["--state-source", "odometry", "--quiet"],
+        Duration::from_secs(30),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("runs realtime only"), "{}", text(&o));
+}
+
 /// Scenarios nobody tuned (`formation generate --seed 0` and `--seed 1`, 5 s each) distributed
 /// in realtime at 100 Hz: every safety spec holds, and the agents' safety reports all arrive.
 /// (By hand, seeds 0-9 for 30 s: docs/safety.md, "Measured, not proven".)

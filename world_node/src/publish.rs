@@ -184,6 +184,7 @@ impl WorldNode {
                 self.state_pubs[i].publish(m)?;
             }
         }
+        let mut odom = Vec::new();
         for (i, &id) in self.ids.iter().enumerate() {
             if !heard[n + i] && rec.is_none() {
                 continue;
@@ -196,9 +197,11 @@ impl WorldNode {
                 rec.put(&self.odom_pubs[i].topic, &m, stamp);
             }
             if heard[n + i] {
-                self.odom_pubs[i].publish(m)?;
+                self.odom_pubs[i].publish(m.clone())?;
+                odom.push((i, m));
             }
         }
+        self.last_odom = odom;
         if let Some(rec) = rec {
             rec.put(names::CLOCK, &Clock { clock: stamp }, stamp);
         }

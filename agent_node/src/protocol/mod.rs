@@ -10,7 +10,7 @@ pub mod lockstep;
 pub mod realtime;
 
 use crate::agent::Agent;
-use formation_msgs::formation_msgs::{AgentStates, GradientTerms};
+use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, GradientTerms};
 use nalgebra::Vector6;
 use ros_shell::node::ClockMode;
 use ros_shell::GuidPrefix;
@@ -70,6 +70,15 @@ impl Protocol {
         match self {
             Protocol::Lockstep(p) => p.on_states(a, m, writer),
             Protocol::Realtime(p) => p.on_states(a, m, writer, now),
+        }
+    }
+
+    /// Body i's state from a per-body source (`crate::source`), received at `now`; realtime
+    /// only (`main` refuses a per-body source in lockstep).
+    pub fn on_body(&mut self, i: usize, st: StateMsg, now: Instant) {
+        match self {
+            Protocol::Lockstep(_) => debug_assert!(false, "a per-body source in lockstep"),
+            Protocol::Realtime(p) => p.on_body(i, st, now),
         }
     }
 

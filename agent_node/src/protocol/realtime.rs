@@ -86,14 +86,19 @@ impl Realtime {
             return;
         }
         for (i, st) in m.states.into_iter().enumerate() {
-            let old = self.latest[i].as_ref().map(|o| o.tick);
-            if old == Some(st.tick) {
+            if self.latest[i].as_ref().map(|o| o.tick) == Some(st.tick) {
                 self.asked_again = Some(st.tick);
             }
-            if old.is_none_or(|t| st.tick >= t) {
-                self.latest[i] = Some(st);
-                self.last_state = now;
-            }
+            self.on_body(i, st, now);
+        }
+    }
+
+    /// Body i's state (from `/world/states` or a per-body source, `crate::source`), received
+    /// at `now`: kept if it is not older than the one held.
+    pub fn on_body(&mut self, i: usize, st: StateMsg, now: Instant) {
+        if self.latest[i].as_ref().is_none_or(|o| st.tick >= o.tick) {
+            self.latest[i] = Some(st);
+            self.last_state = now;
         }
     }
 

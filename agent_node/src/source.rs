@@ -1,0 +1,174 @@
+//! Where the agent takes the bodies' states from (`--state-source`).
+//!
+//! * `world` (the default): `/world/states`, every body's state of a tick in one message, from
+//!   `world_node` (lockstep or realtime).
+//! * `odometry`: one `nav_msgs/Odometry` per body, `/agent_<j>/odom` (remappable with
+//!   `--ros-args -r`), from any plant: `world_node`, another simulator, a motion-capture driver
+//!   that gives a twist.
+//!
+//! A pose alone (`geometry_msgs/PoseStamped`) is not offered yet: with the velocities from
+//! filtered finite differences ([`formation_core::observe::Differentiator`]) the paper
+//! scenario left the workspace after 19 s (measured); the lag of the estimate destabilises the
+//! deadbeat-capped damping. It needs an estimator that uses the agent's own wrench.
+//!
+//! The per-body source runs realtime only: a sample's stamp gives its tick
+//! (`round(stamp / control period)`), and the realtime protocol starts a tick once it holds a
+//! state of that tick for every body. Each sample goes through a
+//! [`formation_core::observe::Observer`] first: stale stamps, non-finite numbers and
+//! non-unit quaternions are refused and counted, never turned into a state.
+
+use formation_core::observe::{Observer, Refusal, Sample};
+use formation_core::AgentId;
+use formation_msgs::builtin_interfaces::Time;
+use formation_msgs::formation_msgs::AgentState as StateMsg;
+use ros_shell::TickClock;
+
+/// `--state-source`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StateSource {
+    /// `/world/states` from `world_node`.
+    World,
+    /// `nav_msgs/Odometry` per body on `/agent_<j>/odom`.
+    Odometry,
+}
+
+impl StateSource {
+    /// The topic leaf of body j's samples, for a per-body source.
+    pub fn leaf(self) -> Option<&'static str> {
+        match self {
+            StateSource::World => None,
+            StateSource::Odometry => Some(ros_shell::names::ODOM),
+        }
+    }
+}
+
+/// Samples refused, by why.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Refused {
+    pub stale: u64,
+    pub not_finite: u64,
+    pub not_unit: u64,
+    /// A stamp before the run's time 0.
+    pub before_start: u64,
+}
+
+impl Refused {
+    pub fn total(&self) -> u64 {
+        self.stale + self.not_finite + self.not_unit + self.before_start
+    }
+}
+
+/// One observer per body, turning samples into the state messages the protocol takes.
+pub struct Bodies {
+    ids: Vec<AgentId>,
+    clock: TickClock,
+    observers: Vec<Observer>,
+    pub refused: Refused,
+}
+
+impl Bodies {
+    /// Observers for the bodies `ids` (in scenario order); `tau` is the time constant [s] of
+    /// the velocity estimate for samples without a twist.
+    pub fn new(ids: &[AgentId], clock: TickClock, tau: f64) -> Bodies {
+        Bodies {
+            ids: ids.to_vec(),
+            clock,
+            observers: ids.iter().map(|_| Observer::new(tau)).collect(),
+            refused: Refused::default(),
+        }
+    }
+
+    /// Body `j`'s state after `sample`, stamped with the tick its stamp falls on; `None` (and
+    /// counted) when the sample is refused.
+    pub fn observe(&mut self, j: usize, sample: &Sample) -> Option<StateMsg> {
+        if sample.t < 0.0 {
+            self.refused.before_start += 1;
+            return None;
+        }
+        match self.observers[j].observe(sample) {
+            Ok(st) => {
+                let period = self.clock.period_ns as f64 * 1e-9;
+                let tick = (sample.t / period).round() as u64;
+                let mut m = ros_shell::convert::state_msg(
+                    &self.clock,
+                    tick,
+                    self.ids[j],
+                    &st,
+                    true,
+                    ros_shell::GuidPrefix::default(),
+                );
+                m.header.stamp = stamp_of(sample.t);
+                Some(m)
+            }
+            Err(Refusal::Stale) => {
+                self.refused.stale += 1;
+                None
+            }
+            Err(Refusal::NotFinite) => {
+                self.refused.not_finite += 1;
+                None
+            }
+            Err(Refusal::NotUnit) => {
+                self.refused.not_unit += 1;
+                None
+            }
+        }
+    }
+}
+
+/// The stamp of `t` seconds (non-negative).
+fn stamp_of(t: f64) -> Time {
+    Time::from_nanos((t * 1e9).round() as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_core::observe::sample_of;
+    use formation_core::AgentState;
+    use nalgebra::Vector3;
+
+    fn bodies() -> Bodies {
+        Bodies::new(&[1, 2], TickClock::new(0.01).unwrap(), 0.0)
+    }
+
+    #[test]
+    fn a_sample_becomes_the_state_of_the_tick_its_stamp_falls_on() {
+        let mut b = bodies();
+        let st = AgentState::at_rest(Vector3::new(1.0, 2.0, 3.0), Vector3::new(0.1, 0.2, 0.3));
+        // a plant's stamp a little off the grid still lands on its tick
+        let m = b.observe(1, &sample_of(0.0700004, &st, true)).unwrap();
+        assert_eq!((m.tick, m.id, m.active), (7, 2, true));
+        for k in 0..6 {
+            assert!((m.x[k] - st.x[k]).abs() < 1e-12);
+        }
+        assert_eq!(m.controller, ros_shell::GuidPrefix::default());
+        assert_eq!(b.refused.total(), 0);
+    }
+
+    #[test]
+    fn refused_samples_are_counted_by_why() {
+        let mut b = bodies();
+        let st = AgentState::at_rest(Vector3::zeros(), Vector3::zeros());
+        assert!(b.observe(0, &sample_of(0.02, &st, true)).is_some());
+        assert!(b.observe(0, &sample_of(0.01, &st, true)).is_none());
+        let mut nan = sample_of(0.03, &st, true);
+        nan.position[0] = f64::NAN;
+        assert!(b.observe(0, &nan).is_none());
+        let mut long = sample_of(0.03, &st, true);
+        long.orientation = [2.0, 0.0, 0.0, 0.0];
+        assert!(b.observe(0, &long).is_none());
+        assert!(b.observe(1, &sample_of(-0.01, &st, true)).is_none());
+        assert_eq!(
+            b.refused,
+            Refused {
+                stale: 1,
+                not_finite: 1,
+                not_unit: 1,
+                before_start: 1
+            }
+        );
+        // the other body is unaffected
+        assert!(b.observe(1, &sample_of(0.0, &st, true)).is_some());
+    }
+}
