@@ -35,6 +35,32 @@ pub struct Summary {
     /// What the sampled-data safety layer did (absent when the run did not say).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub safety: Option<SafetySummary>,
+    /// A run judged from the bodies' published states by `monitor_node` (absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub observed: Option<Observed>,
+}
+
+/// What `monitor_node` saw of a run it judged from the outside, and what it could not use.
+/// Its specs are checked at the control ticks only (not between them, as the world's own
+/// monitor does at every physics step).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Observed {
+    /// The topics judged: `odometry` (`nav_msgs/Odometry` per body).
+    pub source: String,
+    /// Samples turned into states.
+    pub samples: u64,
+    /// Samples refused: a stamp not after the body's last one, a NaN or infinite number, a
+    /// quaternion far from unit length, a stamp outside the run.
+    pub refused_stale: u64,
+    pub refused_not_finite: u64,
+    pub refused_not_unit: u64,
+    pub outside_the_run: u64,
+    /// Ticks without a complete set of states (no row in `trajectory.csv`).
+    pub missing_ticks: u64,
+    /// Judged ticks without every agent's wrench (empty `u` columns).
+    pub ticks_without_u: u64,
+    /// Whether the run's last tick was judged.
+    pub complete: bool,
 }
 
 /// What the world node saw go wrong during a distributed run (docs/faults.md).
@@ -274,6 +300,7 @@ fn build(w: &World, meta: RunMeta) -> Summary {
         convergence,
         faults: None,
         safety: None,
+        observed: None,
     }
 }
 

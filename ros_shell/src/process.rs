@@ -75,7 +75,7 @@ pub fn load_scenario(path: &Path, allow_invalid: bool) -> Result<(Scenario, Repo
 
 /// The files of a run folder, written by `formation simulate` and by `world_node` alike:
 /// `summary.json`, `summary.txt`, `trajectory.csv`, `safety.csv` and `scenario.yaml`
-/// (docs/results.md describes them).
+/// (the README, "The run summary", describes them).
 pub fn write_run_folder(
     dir: &Path,
     s: &Scenario,

@@ -227,34 +227,119 @@ fn realtime_paper_at_100_hz_converges() {
 
 /// The agents on the per-body state source (`--state-source odometry`): each takes every
 /// body's `nav_msgs/Odometry` from `/agent_<j>/odom` (here `world_node`'s, the plant) through
-/// `formation_core::observe`, not `/world/states`. The formation converges with every spec
-/// held, no sample is refused, and a lockstep run with that source is refused up front.
+/// `formation_core::observe`, not `/world/states`. Beside them `monitor_node` judges the run
+/// from the same odometry alone. The formation converges with every spec held, no sample is
+/// refused, the monitor's rows agree with the world's to 1e-9 at every tick and its run-wide
+/// margins differ only by what happens between two ticks; a lockstep run with that source is
+/// refused up front.
 #[test]
-fn realtime_agents_on_odometry_converge_with_every_spec_held() {
+fn realtime_agents_on_odometry_converge_and_the_monitor_judges_the_run_as_the_world_does() {
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("launch-paper-odometry");
     let paper = paper_with_t_final(&dir, 12.0);
-    let out = dir.join("out");
-    let o = launch(
-        &paper,
-        &out,
-        &[
-            "--clock",
-            "realtime",
-            "--state-source",
-            "odometry",
-            "--quiet",
-        ],
-        Duration::from_secs(120),
+    let script = format!(
+        r#"S="{s}"; O="{o}"
+"$B/monitor_node" --scenario "$S" --clock realtime --out "$O/monitor" 2>"$O/monitor.log" & M=$!
+"$B/formation" launch "$S" --out "$O/run" --clock realtime --state-source odometry --quiet; echo launch_exit=$?
+wait $M; echo monitor_exit=$?
+"#,
+        s = paper.display(),
+        o = dir.display()
     );
-    assert!(o.status.success(), "odometry launch failed:\n{}", text(&o));
-    let s = summary(&out);
+    let o = run_bounded(
+        &mut netns_script(&script),
+        Duration::from_secs(120),
+        "odometry run",
+    );
+    let out = text(&o);
+    assert!(out.contains("launch_exit=0"), "{out}");
+    assert!(
+        out.contains("monitor_exit=0"),
+        "{out}\n{}",
+        std::fs::read_to_string(dir.join("monitor.log")).unwrap_or_default()
+    );
+    let run = dir.join("run");
+    let s = summary(&run);
     assert_eq!(s["clock"], "realtime");
     assert_converged(&s, 1e-3);
     for id in 1..=4 {
-        let extra = stats_extra(&out.join(format!("logs/agent_{id}.log")));
+        let extra = stats_extra(&run.join(format!("logs/agent_{id}.log")));
         assert_eq!(extra["source_refused"], 0, "agent {id}: {extra}");
     }
+
+    let m = summary(&dir.join("monitor"));
+    let obs = &m["observed"];
+    assert_eq!(obs["complete"], true, "{obs}");
+    assert_eq!(
+        obs["samples"],
+        4 * (s["ticks"].as_u64().unwrap() + 1),
+        "{obs}"
+    );
+    for k in [
+        "refused_stale",
+        "refused_not_finite",
+        "refused_not_unit",
+        "outside_the_run",
+        "missing_ticks",
+    ] {
+        assert_eq!(obs[k], 0, "{k}: {obs}");
+    }
+    assert_eq!(m["all_specs_held"], s["all_specs_held"]);
+    for (a, b) in s["edges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(m["edges"].as_array().unwrap())
+    {
+        assert_eq!(a["settling_time"], b["settling_time"]);
+        let (fa, fb) = (
+            a["final_error"].as_f64().unwrap(),
+            b["final_error"].as_f64().unwrap(),
+        );
+        assert!((fa - fb).abs() < 1e-9, "{fa} vs {fb}");
+    }
+    for k in [
+        "agent_collision",
+        "obstacle_collision",
+        "workspace_boundary",
+        "connectivity",
+    ] {
+        let (a, b) = (&s["specs"][k]["min_margin"], &m["specs"][k]["min_margin"]);
+        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+        // the world also checks the physics steps between two ticks; the monitor cannot
+        assert!(b >= a - 1e-9 && b - a < 1e-3, "{k}: monitor {b}, world {a}");
+    }
+    // tick by tick the two saw the same states: every state, gamma, beta and margin of every
+    // row to 1e-9. Not the wrenches: the world records the one it applied (in realtime the
+    // newest it had, which may be an older tick's), the monitor the one sent for that tick.
+    let n = s["agents"].as_array().unwrap().len();
+    let is_u = |c: usize| c >= 1 && c < 1 + 20 * n && (c - 1) % 20 >= 14;
+    let rows = |d: &std::path::Path| -> Vec<Vec<String>> {
+        std::fs::read_to_string(d.join("trajectory.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    };
+    let (ra, rb) = (rows(&run), rows(&dir.join("monitor")));
+    assert_eq!(ra.len(), rb.len());
+    assert_eq!(ra[0], rb[0]);
+    for (x, y) in ra[1..].iter().zip(&rb[1..]) {
+        for (c, (p, q)) in x.iter().zip(y).enumerate() {
+            if is_u(c) {
+                continue;
+            }
+            let (p, q): (f64, f64) = (p.parse().unwrap(), q.parse().unwrap());
+            assert!(
+                p == q || (p - q).abs() <= 1e-9 * (1.0 + p.abs()),
+                "t = {}, column {} ({}): world {p}, monitor {q}",
+                x[0],
+                c,
+                ra[0][c]
+            );
+        }
+    }
+
     let o = launch(
         &paper,
         &dir.join("lockstep"),

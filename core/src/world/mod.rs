@@ -98,13 +98,17 @@ pub struct AgentStats {
     pub clipped_ticks: u64,
 }
 
-/// A mismatch between the wrenches handed to [`World::step`] and the scenario.
+/// A mismatch between the wrenches (or observed states) handed to the world and the scenario.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StepError {
     #[error("expected {expected} wrenches (one per agent), got {got}")]
     WrongCount { expected: usize, got: usize },
     #[error("the run is over: all {0} ticks were stepped")]
     Finished(u64),
+    #[error("expected {expected} states (one per agent), got {got}")]
+    WrongStateCount { expected: usize, got: usize },
+    #[error("tick {got} is not after tick {now}, or past the run's last tick {last}")]
+    TickOutOfOrder { now: u64, got: u64, last: u64 },
 }
 
 /// Rigid bodies + spec monitor + recorder.
@@ -284,6 +288,93 @@ impl World {
                 .observe(s, t, &self.plant.states, None, None, &self.margins);
         }
         Ok(())
+    }
+
+    /// The first states a plant outside this world reports (another simulator, real robots:
+    /// `monitor_node`), at tick `k` (0 unless the observer joined late: the trajectory then
+    /// starts there): they replace the initial states, and the specs are checked there.
+    pub fn observe_start(&mut self, k: u64, states: &[AgentState]) -> Result<(), StepError> {
+        self.check_observed(states, None)?;
+        let last = self.scenario.ticks();
+        if k > last {
+            return Err(StepError::TickOutOfOrder {
+                now: 0,
+                got: k,
+                last,
+            });
+        }
+        self.plant.states = states.to_vec();
+        self.plant.tick = k;
+        self.monitor = SpecMonitor::default();
+        self.after_observed();
+        Ok(())
+    }
+
+    /// The states of tick `k` as the outside plant reports them, instead of a step of this
+    /// world's own plant ([`World::observe_start`] first). The tick held so far is recorded
+    /// with `u`, the wrenches applied over it (if known), then the world moves to tick `k`
+    /// with `states` and checks the specs there. Ticks may be skipped (a lost sample: the
+    /// trajectory has no row for them). The specs are checked at the observed states only:
+    /// what happens between two samples, which the world's own monitor sees at every physics
+    /// step, is not seen.
+    pub fn observe_tick(
+        &mut self,
+        k: u64,
+        states: &[AgentState],
+        u: Option<&[Vector6<f64>]>,
+    ) -> Result<(), StepError> {
+        self.check_observed(states, u)?;
+        let (now, last) = (self.plant.tick, self.scenario.ticks());
+        if k <= now || k > last {
+            return Err(StepError::TickOutOfOrder { now, got: k, last });
+        }
+        let t0 = self.time();
+        self.recorder.observe(
+            &self.scenario,
+            t0,
+            &self.plant.states,
+            None,
+            u,
+            &self.margins,
+        );
+        self.plant.states = states.to_vec();
+        self.plant.tick = k;
+        self.after_observed();
+        Ok(())
+    }
+
+    fn check_observed(
+        &self,
+        states: &[AgentState],
+        u: Option<&[Vector6<f64>]>,
+    ) -> Result<(), StepError> {
+        let n = self.scenario.agents.len();
+        if states.len() != n {
+            return Err(StepError::WrongStateCount {
+                expected: n,
+                got: states.len(),
+            });
+        }
+        match u {
+            Some(u) if u.len() != n => Err(StepError::WrongCount {
+                expected: n,
+                got: u.len(),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// The specs at the observed states; at the run's end, its final row.
+    fn after_observed(&mut self) {
+        let (s, t) = (
+            &self.scenario,
+            self.plant.tick as f64 * self.scenario.control_period,
+        );
+        self.margins = self.monitor.observe(s, t, &self.plant.states);
+        if self.done() {
+            self.recorder
+                .observe(s, t, &self.plant.states, None, None, &self.margins);
+        }
     }
 
     /// The settling time of each edge: from then on its error stayed below the tolerance
