@@ -150,6 +150,10 @@ def _discovery_failure(data):
     return None
 
 
+# Probe runs at most, when rclpy evidently missed the run's endpoints (`_discovery_failure`).
+PROBE_RUNS = 6
+
+
 def _probe(mode, tmp, attempt=1):
     out = tmp / f"run-{mode}-{attempt}"
     result = tmp / f"probe-{mode}-{attempt}.json"
@@ -163,11 +167,11 @@ def _probe(mode, tmp, attempt=1):
     data = json.loads(result.read_text())
     assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
     why = _discovery_failure(data)
-    if why and attempt < 3:
+    if why and attempt < PROBE_RUNS:
         # docs/ros2.md, 'Known issue': Fast DDS (rclpy) now and then misses some of the run's
-        # RustDDS endpoints for the whole run, while the run itself is fine (about one probe run
-        # in three on this machine in December 2026). Up to two more runs; every assertion
-        # applies to the last one.
+        # RustDDS endpoints for the whole run, while the run itself is fine (7 of 16 probe runs
+        # on this machine on December 16, 2026, three in a row once). Only that cause is
+        # retried, up to PROBE_RUNS runs in all; every assertion applies to the last one.
         print(f"WARNING: {mode} probe, attempt {attempt}: {why}; running the probe again")
         return _probe(mode, tmp, attempt=attempt + 1)
     print(f"{mode}: " + "; ".join(data["logs"][-1:]))
