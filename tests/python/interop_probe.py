@@ -330,7 +330,8 @@ def main():
     ap.add_argument("--result", required=True)
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=150.0)
-    ap.add_argument("--start-delay", type=float, default=4.0)
+    ap.add_argument("--start-delay", type=float, default=6.0)
+    ap.add_argument("--join-after", type=float, default=1.5)
     a = ap.parse_args()
     logs = []
 
@@ -339,6 +340,27 @@ def main():
         print(f"interop_probe: {msg}", file=sys.stderr, flush=True)
 
     os.environ["ROS_DOMAIN_ID"] = str(a.domain)
+    # The run starts first, and this node joins it `--join-after` seconds later, once the
+    # processes' start-up bursts of endpoint announcements are over: Fast DDS running while
+    # RustDDS participants announce their endpoints sometimes acknowledges the announcements
+    # and never lists them (docs/ros2.md, "Known issue"). Tick 0 waits `--start-delay` after
+    # the run's handshake, so this node still sees the whole run.
+    formation = os.path.join(a.repo, "target", "release", "formation")
+    scenario = os.path.join(a.repo, "config", "paper.yaml")
+    err = open(os.path.join(a.out + ".launcher.log"), "w")
+    launcher = subprocess.Popen(
+        [formation, "launch", scenario, "--out", a.out, "--clock", a.mode,
+         "--domain", str(a.domain), "--quiet",
+         # tick 0 waits after the handshake, so that this node, joining later, has discovered
+         # the run before it starts
+         "--param", f"world:start_delay:={a.start_delay}",
+         # rclpy, busy with its graph queries when a run starts, drops samples from its
+         # keep-last-10 queues: an unthrottled lockstep run (~1300 ticks/s) overwrote the first
+         # ticks (and at 400 ticks/s still did, in 2 of 5 CI runs); at the realtime rate it
+         # keeps up
+         "--param", "world:max_rate:=100"],
+        stdout=err, stderr=subprocess.STDOUT)
+    time.sleep(a.join_after)
     rclpy.init()
     node = Probe()
     # Cyclone DDS, a second DDS implementation, for the types without a Python package.
@@ -366,21 +388,6 @@ def main():
             states.append([s.tick, ns(s.header.stamp), s.header.frame_id, s.id, list(s.x),
                            list(s.v)])
 
-    formation = os.path.join(a.repo, "target", "release", "formation")
-    scenario = os.path.join(a.repo, "config", "paper.yaml")
-    err = open(os.path.join(a.out + ".launcher.log"), "w")
-    launcher = subprocess.Popen(
-        [formation, "launch", scenario, "--out", a.out, "--clock", a.mode,
-         "--domain", str(a.domain), "--quiet",
-         # tick 0 waits 1.5 s after the handshake, so that this node has discovered the run
-         # before it starts (a lockstep run is over in about 3 s)
-         "--param", f"world:start_delay:={a.start_delay}",
-         # rclpy, busy with its graph queries when a run starts, drops samples from its
-         # keep-last-10 queues: an unthrottled lockstep run (~1300 ticks/s) overwrote the first
-         # ticks (and at 400 ticks/s still did, in 2 of 5 CI runs); at the realtime rate it
-         # keeps up
-         "--param", "world:max_rate:=100"],
-        stdout=err, stderr=subprocess.STDOUT)
     log(f"started {a.mode} run, pid {launcher.pid}")
     result = {"mode": a.mode, "graph": None, "graph_complete_after_s": None, "params": None}
     t_start = time.monotonic()
