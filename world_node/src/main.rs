@@ -136,8 +136,6 @@ struct WorldNode {
     /// The last `/world/states` sample, sent again while its tick does not advance (the agents
     /// read it best-effort, [`qos::best_effort`]).
     last_states: Option<AgentStates>,
-    /// The last tick's odometry samples that went out, by body, sent again with the states.
-    last_odom: Vec<(usize, Odometry)>,
     /// When the run's first tick went out, and the last `PROGRESS` line.
     t0: Instant,
     last_progress: Instant,
@@ -347,7 +345,6 @@ impl WorldNode {
             listeners: Listeners::default(),
             warned_rejects: 0,
             last_states: None,
-            last_odom: Vec::new(),
             t0: Instant::now(),
             last_progress: Instant::now(),
             safety_sub: None,
@@ -455,9 +452,7 @@ impl Outbox for WorldNode {
                 }
                 // Agents on a per-body source (`agent_node --state-source odometry`) read the
                 // bodies' odometry instead: its samples of the stalled tick go again too.
-                for (i, m) in &self.last_odom {
-                    self.odom_pubs[*i].publish(m.clone())?;
-                }
+                self.publish_odometry_again(&session.w)?;
             }
             Action::ScanDuplicates => self.scan_for_duplicates(session),
         }

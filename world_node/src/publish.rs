@@ -8,6 +8,7 @@ use anyhow::Result;
 use formation_core::safety_log::{Record, SafetyLog};
 use formation_core::World;
 use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, NodeStatus};
+use formation_msgs::nav_msgs::Odometry;
 use formation_msgs::rosgraph_msgs::Clock;
 use log::warn;
 use ros_shell::convert as cv;
@@ -136,6 +137,26 @@ impl WorldNode {
         }
     }
 
+    /// Body i's `nav_msgs/Odometry` at the world's tick.
+    fn odometry(&self, w: &World, i: usize) -> Odometry {
+        let st = &w.states()[i];
+        let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
+        let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
+        let stamp = self.clock.stamp(w.tick());
+        ros_shell::odometry(stamp, &format!("agent_{}", self.ids[i]), &x, &v)
+    }
+
+    /// The stalled tick's odometry again, to whoever reads it (with the states, for the agents
+    /// on `--state-source odometry`): built from the world, whose tick has not moved.
+    pub(crate) fn publish_odometry_again(&self, w: &World) -> Result<(), Abort> {
+        let n = self.ids.len();
+        let heard = |i: usize| self.listeners.heard.get(n + i).copied().unwrap_or(false);
+        for i in (0..n).filter(|&i| heard(i)) {
+            self.odom_pubs[i].publish(self.odometry(w, i))?;
+        }
+        Ok(())
+    }
+
     pub(crate) fn publish_tick(&mut self, session: &Session) -> Result<(), Abort> {
         let w = &session.w;
         self.listeners.refresh(&self.sh, &self.tool_topics);
@@ -184,24 +205,18 @@ impl WorldNode {
                 self.state_pubs[i].publish(m)?;
             }
         }
-        let mut odom = Vec::new();
-        for (i, &id) in self.ids.iter().enumerate() {
+        for i in 0..n {
             if !heard[n + i] && rec.is_none() {
                 continue;
             }
-            let st = &w.states()[i];
-            let x = [st.x[0], st.x[1], st.x[2], st.x[3], st.x[4], st.x[5]];
-            let v = [st.v[0], st.v[1], st.v[2], st.v[3], st.v[4], st.v[5]];
-            let m = ros_shell::odometry(stamp, &format!("agent_{id}"), &x, &v);
+            let m = self.odometry(w, i);
             if let Some(rec) = rec {
                 rec.put(&self.odom_pubs[i].topic, &m, stamp);
             }
             if heard[n + i] {
-                self.odom_pubs[i].publish(m.clone())?;
-                odom.push((i, m));
+                self.odom_pubs[i].publish(m)?;
             }
         }
-        self.last_odom = odom;
         if let Some(rec) = rec {
             rec.put(names::CLOCK, &Clock { clock: stamp }, stamp);
         }
