@@ -485,7 +485,7 @@ impl Wire {
                 "terms_resent": p.map_or(0, Protocol::terms_resent),
                 "u_resent": self.u_resent,
                 "lines_opened": self.lines_opened,
-                "source_refused": self.bodies.as_ref().map_or(0, |b| b.refused.total()),
+                "source_refused": self.bodies.as_ref().map_or(0, source::Bodies::refused_total),
                 "safety_acted": a.safety.iter().filter(|r| r.acted()).count(),
                 "safety_uncertified": a.uncertified,
             }),

@@ -17,7 +17,7 @@
 //! [`formation_core::observe::Observer`] first: stale stamps, non-finite numbers and
 //! non-unit quaternions are refused and counted, never turned into a state.
 
-use formation_core::observe::{Observer, Refusal, Sample};
+use formation_core::observe::{Observer, Refusal, Refusals, Sample};
 use formation_core::AgentId;
 use formation_msgs::builtin_interfaces::Time;
 use formation_msgs::formation_msgs::AgentState as StateMsg;
@@ -42,28 +42,16 @@ impl StateSource {
     }
 }
 
-/// Samples refused, by why.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Refused {
-    pub stale: u64,
-    pub not_finite: u64,
-    pub not_unit: u64,
-    /// A stamp before the run's time 0.
-    pub before_start: u64,
-}
-
-impl Refused {
-    pub fn total(&self) -> u64 {
-        self.stale + self.not_finite + self.not_unit + self.before_start
-    }
-}
-
 /// One observer per body, turning samples into the state messages the protocol takes.
 pub struct Bodies {
     ids: Vec<AgentId>,
     clock: TickClock,
     observers: Vec<Observer>,
-    pub refused: Refused,
+    pub refused: Refusals,
+    /// Refused: a stamp before the run's time 0.
+    pub before_start: u64,
+    /// The last state of each body, given again when its tick comes again.
+    last: Vec<Option<StateMsg>>,
 }
 
 impl Bodies {
@@ -74,15 +62,18 @@ impl Bodies {
             ids: ids.to_vec(),
             clock,
             observers: ids.iter().map(|_| Observer::new(tau)).collect(),
-            refused: Refused::default(),
+            refused: Refusals::default(),
+            before_start: 0,
+            last: vec![None; ids.len()],
         }
     }
 
     /// Body `j`'s state after `sample`, stamped with the tick its stamp falls on; `None` (and
-    /// counted) when the sample is refused.
+    /// counted) when the sample is refused. A repeat of the last stamp gives the last state
+    /// again (the plant asks for a u it did not get).
     pub fn observe(&mut self, j: usize, sample: &Sample) -> Option<StateMsg> {
         if sample.t < 0.0 {
-            self.refused.before_start += 1;
+            self.before_start += 1;
             return None;
         }
         match self.observers[j].observe(sample) {
@@ -98,21 +89,20 @@ impl Bodies {
                     ros_shell::GuidPrefix::default(),
                 );
                 m.header.stamp = stamp_of(sample.t);
+                self.last[j] = Some(m.clone());
                 Some(m)
             }
-            Err(Refusal::Stale) => {
-                self.refused.stale += 1;
-                None
-            }
-            Err(Refusal::NotFinite) => {
-                self.refused.not_finite += 1;
-                None
-            }
-            Err(Refusal::NotUnit) => {
-                self.refused.not_unit += 1;
+            Err(Refusal::Repeat) => self.last[j].clone(),
+            Err(why) => {
+                self.refused.count(why);
                 None
             }
         }
+    }
+
+    /// Samples refused, every reason.
+    pub fn refused_total(&self) -> u64 {
+        self.refused.total() + self.before_start
     }
 }
 
@@ -143,7 +133,11 @@ mod tests {
             assert!((m.x[k] - st.x[k]).abs() < 1e-12);
         }
         assert_eq!(m.controller, ros_shell::GuidPrefix::default());
-        assert_eq!(b.refused.total(), 0);
+        assert_eq!(b.refused_total(), 0);
+        // the same stamp again gives the same state again, and is no refusal
+        let again = b.observe(1, &sample_of(0.0700004, &st, true)).unwrap();
+        assert_eq!((again.tick, again.x), (m.tick, m.x));
+        assert_eq!(b.refused_total(), 0);
     }
 
     #[test]
@@ -161,13 +155,13 @@ mod tests {
         assert!(b.observe(1, &sample_of(-0.01, &st, true)).is_none());
         assert_eq!(
             b.refused,
-            Refused {
+            Refusals {
                 stale: 1,
                 not_finite: 1,
                 not_unit: 1,
-                before_start: 1
             }
         );
+        assert_eq!(b.before_start, 1);
         // the other body is unaffected
         assert!(b.observe(1, &sample_of(0.0, &st, true)).is_some());
     }

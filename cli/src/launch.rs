@@ -1,8 +1,10 @@
 //! `formation launch FILE --out DIR`: the distributed runtime launcher.
 //!
-//! Validates the scenario, then starts `world_node` and one `agent_node` per agent as separate
-//! OS processes (the binaries next to the running `formation` executable), each with its log in
-//! `DIR/logs/<node>.log`, shows the world's progress, and stops every child when the run ends,
+//! Validates the scenario, then starts the plant (`world_node`, or with `--plant mujoco` the
+//! MuJoCo plant `plants/mujoco_plant.py` and `monitor_node` to judge it) and one `agent_node`
+//! per agent as separate OS processes (the binaries next to the running `formation`
+//! executable), each with its log in `DIR/logs/<node>.log`, shows the run's progress (from the
+//! world, or the monitor), and stops every child when the run ends,
 //! when any child fails, and on Ctrl-C / SIGTERM / SIGHUP. No orphans: every child runs in its
 //! own process group (the launcher signals the whole group) and carries
 //! `PR_SET_PDEATHSIG = SIGTERM`, so it is stopped even if the launcher itself is killed.
@@ -14,6 +16,7 @@
 //! steps share the child table; cutting it would scatter that one state.
 
 use crate::affinity::{self, Affinity, Placement};
+use crate::plant::{MujocoPlant, PlantKind};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use formation_core::run::ClockMode;
@@ -37,9 +40,10 @@ pub struct LaunchArgs {
     pub out: PathBuf,
     /// Clock mode: lockstep (the world waits for every u_i of tick k before stepping;
     /// reproducible; as fast as possible) or realtime (the world steps on the wall clock holding
-    /// the last u_i; agents run on their own timers).
-    #[arg(long, default_value = "lockstep")]
-    pub clock: ClockMode,
+    /// the last u_i; agents run on their own timers). Default: lockstep with the world plant,
+    /// realtime with MuJoCo (the only mode it has).
+    #[arg(long)]
+    pub clock: Option<ClockMode>,
     /// DDS domain id for every process (default: ROS_DOMAIN_ID, else 0). Runs on different
     /// domains do not see each other.
     #[arg(long)]
@@ -83,9 +87,23 @@ pub struct LaunchArgs {
     pub law: Option<formation_core::scenario::Law>,
     /// Where the agents take the bodies' states from: `world` (`/world/states`) or `odometry`
     /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, which needs `--clock realtime`;
-    /// docs/distributed.md, "State sources").
-    #[arg(long, value_parser = ["world", "odometry"], default_value = "world")]
-    pub state_source: String,
+    /// docs/distributed.md, "State sources"). Default: world with the world plant, odometry
+    /// with MuJoCo (the only source it has).
+    #[arg(long, value_parser = ["world", "odometry"])]
+    pub state_source: Option<String>,
+    /// Which process integrates the bodies: `world` (world_node) or `mujoco` (MuJoCo, an rclpy
+    /// node; realtime, agents on odometry, judged by monitor_node into OUT; docs/plants.md).
+    #[arg(long, value_enum, default_value_t = PlantKind::World)]
+    pub plant: PlantKind,
+    /// The Python that runs the MuJoCo plant (needs mujoco and the ROS 2 Jazzy wheels).
+    /// Default: FORMATION_PYTHON, else the repository's .venv/bin/python (tests/setup_venv.sh).
+    #[arg(long, value_name = "PYTHON")]
+    pub python: Option<PathBuf>,
+    /// Also run monitor_node beside world_node: a second opinion judged from the odometry
+    /// topics alone, written to OUT/monitor/ (with `--plant mujoco` the monitor always runs and
+    /// writes OUT itself).
+    #[arg(long)]
+    pub monitor: bool,
 }
 
 /// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
@@ -346,9 +364,39 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             .context("the formation executable has no folder")?
             .to_path_buf(),
     };
+    let mujoco = args.plant == PlantKind::Mujoco;
+    let clock = args.clock.unwrap_or(if mujoco {
+        ClockMode::Realtime
+    } else {
+        ClockMode::Lockstep
+    });
+    let source = args
+        .state_source
+        .clone()
+        .unwrap_or_else(|| if mujoco { "odometry" } else { "world" }.to_string());
+    if mujoco {
+        if clock != ClockMode::Realtime {
+            bail!("--plant mujoco runs realtime only (MuJoCo steps on the wall clock): drop --clock lockstep");
+        }
+        if source != "odometry" {
+            bail!("--plant mujoco publishes odometry only: drop --state-source {source}");
+        }
+        if args.record.is_some() {
+            bail!("--record is written by world_node: it is not available with --plant mujoco");
+        }
+    }
+    let monitor = args.monitor || mujoco;
     let world_bin = bin_dir.join("world_node");
     let agent_bin = bin_dir.join("agent_node");
-    for b in [&world_bin, &agent_bin] {
+    let monitor_bin = bin_dir.join("monitor_node");
+    let mut needed = vec![&agent_bin];
+    if !mujoco {
+        needed.push(&world_bin);
+    }
+    if monitor {
+        needed.push(&monitor_bin);
+    }
+    for b in needed {
         if !b.is_file() {
             bail!(
                 "{} not found (build every binary of the workspace: cargo build --release)",
@@ -356,6 +404,13 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             );
         }
     }
+    let mujoco_plant = if mujoco {
+        let p = MujocoPlant::find(args.python.as_deref(), &bin_dir)?;
+        p.check()?;
+        Some(p)
+    } else {
+        None
+    };
     let logs = args.out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     // A summary left from an earlier run in the same folder must not pass for this one.
@@ -370,9 +425,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     if let Some(r) = &args.record {
         let _ = std::fs::remove_file(r);
     }
+    let mut s = s;
     let input = match args.law {
         Some(law) if law != s.law => {
-            let mut s = s.clone();
             s.law = law;
             let path = args.out.join("scenario.input.yaml");
             std::fs::write(&path, s.to_yaml())
@@ -381,13 +436,20 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
         }
         _ => args.scenario.clone(),
     };
+    // What a plant outside this project reads: every default filled in (formation check
+    // --resolved).
+    let resolved = args.out.join("scenario.resolved.yaml");
+    if mujoco {
+        std::fs::write(&resolved, s.to_yaml())
+            .with_context(|| format!("cannot write {}", resolved.display()))?;
+    }
     let scenario = std::fs::canonicalize(&input).unwrap_or(input);
     let scenario = scenario.display().to_string();
     let mut common = vec![
         "--scenario".to_string(),
         scenario,
         "--clock".into(),
-        args.clock.as_str().into(),
+        clock.as_str().into(),
         "--domain".into(),
         domain.to_string(),
         "--startup-timeout".into(),
@@ -401,40 +463,53 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
 
     install_signal_handlers();
     let n = s.agents.len();
-    let mut procs: Vec<Proc> = Vec::with_capacity(n + 1);
+    // procs[0] is the plant (world_node or MuJoCo), procs[1..=n] the agents, then the monitor.
+    let mut procs: Vec<Proc> = Vec::with_capacity(n + 2);
     let started = Instant::now();
     let ros_params = parse_params(&args.params)?;
     let placement = Placement::new(args.affinity);
-    if args.state_source != "world" && args.clock != ClockMode::Realtime {
+    if source != "world" && clock != ClockMode::Realtime {
         bail!(
-            "--state-source {} runs realtime only (a per-body source has no lockstep tick): add --clock realtime",
-            args.state_source
+            "--state-source {source} runs realtime only (a per-body source has no lockstep tick): add --clock realtime"
         );
     }
     let agent_args = |id: u32| {
         let mut aargs = common.clone();
         aargs.extend(["--id".to_string(), id.to_string()]);
-        if args.state_source != "world" {
-            aargs.extend(["--state-source".to_string(), args.state_source.clone()]);
+        if source != "world" {
+            aargs.extend(["--state-source".to_string(), source.clone()]);
         }
         aargs.extend(ros_params_for(&ros_params, &format!("agent_{id}")));
         aargs
     };
+    let processes = n + 1 + usize::from(monitor);
     let mut spawn_all = || -> Result<()> {
-        let mut wargs = common.clone();
-        wargs.extend(["--out".to_string(), args.out.display().to_string()]);
-        if let Some(r) = &args.record {
-            wargs.extend(["--record".to_string(), r.display().to_string()]);
+        match &mujoco_plant {
+            Some(p) => procs.push(spawn(
+                "/mujoco_plant",
+                &p.python,
+                &p.args(&resolved, domain, n + 1, args.startup_timeout),
+                &logs.join("mujoco_plant.log"),
+                domain,
+                placement.cpu(0),
+            )?),
+            None => {
+                let mut wargs = common.clone();
+                wargs.extend(["--out".to_string(), args.out.display().to_string()]);
+                if let Some(r) = &args.record {
+                    wargs.extend(["--record".to_string(), r.display().to_string()]);
+                }
+                wargs.extend(ros_params_for(&ros_params, "world"));
+                procs.push(spawn(
+                    "/world",
+                    &world_bin,
+                    &wargs,
+                    &logs.join("world.log"),
+                    domain,
+                    placement.cpu(0),
+                )?);
+            }
         }
-        wargs.extend(ros_params_for(&ros_params, "world"));
-        procs.push(spawn(
-            "/world",
-            &world_bin,
-            &wargs,
-            &logs.join("world.log"),
-            domain,
-            placement.cpu(0),
-        )?);
         for (i, a) in s.agents.iter().enumerate() {
             let name = format!("agent_{}", a.id);
             procs.push(spawn(
@@ -444,6 +519,28 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 &logs.join(format!("{name}.log")),
                 domain,
                 placement.cpu(i + 1),
+            )?);
+        }
+        if monitor {
+            let mut margs = common.clone();
+            let out = if mujoco {
+                args.out.clone()
+            } else {
+                args.out.join("monitor")
+            };
+            margs.extend([
+                "--out".to_string(),
+                out.display().to_string(),
+                "--processes".to_string(),
+                processes.to_string(),
+            ]);
+            procs.push(spawn(
+                "/monitor",
+                &monitor_bin,
+                &margs,
+                &logs.join("monitor.log"),
+                domain,
+                placement.cpu(n + 1),
             )?);
         }
         Ok(())
@@ -460,7 +557,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
         eprintln!(
             "launched {} processes on ROS domain {domain}, clock {}, {}: {}",
             procs.len(),
-            args.clock.as_str(),
+            clock.as_str(),
             placement.describe(),
             list.join(", ")
         );
@@ -491,7 +588,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             break;
         }
         let world_status = procs[0].poll();
-        for i in 1..procs.len() {
+        for i in 1..=n {
             let Some(st) = procs[i].poll() else { continue };
             if st.success() {
                 continue;
@@ -545,6 +642,14 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 died[i - 1] = None;
             }
         }
+        if monitor {
+            // The monitor ends on the run's last tick; failing, it is reported with the run.
+            if let Some(st) = procs[n + 1].poll() {
+                if !st.success() && !failures.iter().any(|f| f.starts_with("/monitor ")) {
+                    failures.push(format!("/monitor {}", describe(&st)));
+                }
+            }
+        }
         if let Some(st) = world_status {
             if !st.success() && !failures.iter().any(|f| f.starts_with("/world ")) {
                 failures.insert(0, format!("/world {}", describe(&st)));
@@ -560,7 +665,8 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             }
         }
         if !args.quiet {
-            progress.update(&procs[0].log);
+            // MuJoCo says nothing about the formation: its judge, the monitor, does.
+            progress.update(&procs[if mujoco { n + 1 } else { 0 }].log);
             let every = if tty {
                 Duration::from_millis(200)
             } else {
@@ -631,8 +737,13 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
         return Ok(exit::PROCESS_FAILED);
     }
     let summary_path = args.out.join("summary.json");
-    let text = std::fs::read_to_string(&summary_path)
-        .with_context(|| format!("the world finished but wrote no {}", summary_path.display()))?;
+    let writer = if mujoco { "monitor" } else { "world" };
+    let text = std::fs::read_to_string(&summary_path).with_context(|| {
+        format!(
+            "the {writer} finished but wrote no {}",
+            summary_path.display()
+        )
+    })?;
     let summary: serde_json::Value =
         serde_json::from_str(&text).context("summary.json is not JSON")?;
     let held = summary["all_specs_held"].as_bool().unwrap_or(false);
@@ -644,12 +755,21 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             println!("!! agent process lost during the run: {l} (see summary.json \"faults\")");
         }
         println!(
-            "distributed run: {} processes, {} ticks in {:.2} s; wrote {}/summary.json, trajectory.csv, safety.csv, logs/",
+            "distributed run{}: {} processes, {} ticks in {:.2} s; wrote {}/summary.json, trajectory.csv, {}logs/",
+            if mujoco {
+                " (MuJoCo plant, judged by monitor_node)"
+            } else {
+                ""
+            },
             summary["processes"],
             summary["ticks"],
             summary["wall_s"].as_f64().unwrap_or(f64::NAN),
-            args.out.display()
+            args.out.display(),
+            if mujoco { "" } else { "safety.csv, " }
         );
+        if monitor && !mujoco {
+            second_opinion(&args.out.join("monitor"), held);
+        }
         if let Some(r) = &args.record {
             println!("recorded every topic to {}", r.display());
         }
@@ -657,6 +777,27 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     // The same figures as `simulate`, drawn from the world's files.
     crate::plot::after_run(&args.out, args.quiet);
     Ok(if held { exit::OK } else { exit::SPEC_VIOLATED })
+}
+
+/// With `--monitor`: the monitor's verdict beside the world's, loudly if they differ.
+fn second_opinion(dir: &Path, world_held: bool) {
+    let read = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    match read.and_then(|v| v["all_specs_held"].as_bool()) {
+        Some(h) if h == world_held => println!(
+            "monitor_node (judged from the odometry topics alone) agrees: all specs held: {h}; wrote {}",
+            dir.display()
+        ),
+        Some(h) => println!(
+            "!! monitor_node DISAGREES with the world: all specs held: {h} (world: {world_held}); see {}",
+            dir.display()
+        ),
+        None => println!(
+            "!! monitor_node wrote no readable summary.json in {}",
+            dir.display()
+        ),
+    }
 }
 
 #[cfg(test)]

@@ -6,10 +6,11 @@ mod bench;
 mod campaign;
 mod generate;
 mod launch;
+mod plant;
 mod plot;
 mod progress;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use formation_core::run::{ClockMode, Mode, RunMeta};
 use formation_core::summary::Summary;
@@ -36,6 +37,10 @@ enum Command {
     Check {
         /// Scenario file (YAML).
         scenario: PathBuf,
+        /// Also write the resolved scenario to FILE: every default filled in per agent, angles
+        /// in radians (what a plant outside this project reads, e.g. plants/mujoco_plant.py).
+        #[arg(long, value_name = "FILE")]
+        resolved: Option<PathBuf>,
     },
     /// Run a scenario in-process (no middleware) and write summary.json and trajectory.csv.
     Simulate(SimulateArgs),
@@ -84,7 +89,7 @@ struct SimulateArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Check { scenario } => check(&scenario),
+        Command::Check { scenario, resolved } => check(&scenario, resolved.as_deref()),
         Command::Simulate(a) => simulate(a),
         Command::Launch(a) => launch::run(a),
         Command::Bench(a) => bench::run(a),
@@ -115,11 +120,16 @@ pub fn load_scenario(path: &Path, allow_invalid: bool) -> Result<Scenario> {
     Ok(scenario)
 }
 
-fn check(path: &Path) -> Result<i32> {
+fn check(path: &Path, resolved: Option<&Path>) -> Result<i32> {
     let s = load_scenario(path, false)?;
     println!("{}: OK, {s}", path.display());
     if let Some(d) = &s.description {
         println!("{}", d.trim());
+    }
+    if let Some(out) = resolved {
+        std::fs::write(out, s.to_yaml())
+            .with_context(|| format!("cannot write the resolved scenario {}", out.display()))?;
+        println!("resolved scenario written to {}", out.display());
     }
     Ok(0)
 }

@@ -35,13 +35,40 @@ pub struct Sample {
 /// Why a sample was not turned into a state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Refusal {
-    /// Its stamp is not later than the last accepted one (a duplicate, out of order, or a
-    /// clock that went backwards).
+    /// Its stamp equals the last accepted one: the plant sent that instant again (world_node
+    /// and the MuJoCo plant repeat tick 0 until every agent answered it). Not an error.
+    Repeat,
+    /// Its stamp is earlier than the last accepted one (out of order, or a clock that went
+    /// backwards).
     Stale,
     /// A NaN or infinite number.
     NotFinite,
     /// A quaternion whose norm is not within [`QUATERNION_NORM_TOLERANCE`] of 1.
     NotUnit,
+}
+
+/// Samples refused, by why (a repeat is not a refusal and is not counted).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Refusals {
+    pub stale: u64,
+    pub not_finite: u64,
+    pub not_unit: u64,
+}
+
+impl Refusals {
+    /// Counts `why` (a [`Refusal::Repeat`] is not counted).
+    pub fn count(&mut self, why: Refusal) {
+        match why {
+            Refusal::Repeat => {}
+            Refusal::Stale => self.stale += 1,
+            Refusal::NotFinite => self.not_finite += 1,
+            Refusal::NotUnit => self.not_unit += 1,
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.stale + self.not_finite + self.not_unit
+    }
 }
 
 /// How far from 1 a quaternion's norm may be (it is normalised after the check).
@@ -155,8 +182,10 @@ impl Observer {
         if !finite {
             return Err(Refusal::NotFinite);
         }
-        if self.last_t.is_some_and(|t| s.t <= t) {
-            return Err(Refusal::Stale);
+        match self.last_t {
+            Some(t) if s.t == t => return Err(Refusal::Repeat),
+            Some(t) if s.t < t => return Err(Refusal::Stale),
+            _ => {}
         }
         let norm = s.orientation.iter().map(|x| x * x).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
@@ -303,7 +332,7 @@ mod tests {
         let mut o = Observer::new(0.05);
         o.observe(&sample_of(1.0, &st, true)).unwrap();
         let before = o.clone();
-        assert_eq!(o.observe(&sample_of(1.0, &st, true)), Err(Refusal::Stale));
+        assert_eq!(o.observe(&sample_of(1.0, &st, true)), Err(Refusal::Repeat));
         assert_eq!(o.observe(&sample_of(0.5, &st, true)), Err(Refusal::Stale));
         let mut nan = sample_of(2.0, &st, true);
         nan.position[1] = f64::NAN;

@@ -3,7 +3,7 @@
 //! the core's spec monitor,
 //! recorder and summary judge a run whose plant is somewhere else. No I/O.
 
-use formation_core::observe::{Observer, Refusal, Sample};
+use formation_core::observe::{Observer, Refusals, Sample};
 use formation_core::{AgentState, Scenario, World};
 use nalgebra::Vector6;
 use std::collections::BTreeMap;
@@ -13,12 +13,9 @@ use std::collections::BTreeMap;
 pub struct Counters {
     /// Pose samples turned into states.
     pub samples: u64,
-    /// Refused: a stamp not after the body's last one.
-    pub stale: u64,
-    /// Refused: a NaN or infinite number.
-    pub not_finite: u64,
-    /// Refused: a quaternion far from unit length.
-    pub not_unit: u64,
+    /// Refused: a stamp before the body's last one, a NaN or infinite number, a quaternion
+    /// far from unit length (a repeat of the last stamp is ignored, not refused).
+    pub refused: Refusals,
     /// Refused: a stamp before 0 or after the run's last tick.
     pub out_of_run: u64,
     /// Ticks between two judged ticks for which no complete set of states came.
@@ -74,9 +71,7 @@ impl Judge {
                 let n = self.n();
                 self.states.entry(k).or_insert_with(|| vec![None; n])[j] = Some(st);
             }
-            Err(Refusal::Stale) => self.counters.stale += 1,
-            Err(Refusal::NotFinite) => self.counters.not_finite += 1,
-            Err(Refusal::NotUnit) => self.counters.not_unit += 1,
+            Err(why) => self.counters.refused.count(why),
         }
     }
 
@@ -181,7 +176,7 @@ mod tests {
         assert!(judge.done());
         let c = judge.counters;
         assert_eq!(c.missing_ticks, 1, "{c:?}");
-        assert_eq!(c.not_finite, 1, "{c:?}");
+        assert_eq!(c.refused.not_finite, 1, "{c:?}");
         assert_eq!(c.samples, (n as u64) * (s.ticks() + 1) - 1, "{c:?}");
         // the lost tick has no row in the judge's trajectory: rows are compared by time
         let rows = |csv: String| -> BTreeMap<String, Vec<f64>> {

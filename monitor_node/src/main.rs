@@ -42,6 +42,10 @@ struct Args {
     /// Output folder: summary.json, summary.txt, trajectory.csv, scenario.yaml (created).
     #[arg(long, default_value = "out/monitor")]
     out: PathBuf,
+    /// The processes of the run, for summary.json's `processes` (`formation launch` passes
+    /// them; alone, the monitor counts itself).
+    #[arg(long, default_value_t = 1)]
+    processes: u32,
 }
 
 fn main() {
@@ -90,6 +94,7 @@ fn run(args: &Args, ros: ros_shell::ros_args::RosArgs) -> Result<i32, Abort> {
     let t0 = Instant::now();
     let mut first: Option<Instant> = None;
     let mut last_sample = Instant::now();
+    let mut last_progress = Instant::now();
     let idle = args.node.tick_timeout;
     let outcome = loop {
         if ros_shell::stop_requested() {
@@ -111,7 +116,12 @@ fn run(args: &Args, ros: ros_shell::ros_args::RosArgs) -> Result<i32, Abort> {
                 }
             }
         }
-        judge.advance();
+        if judge.advance() > 0 && last_progress.elapsed() >= Duration::from_secs(1) {
+            last_progress = Instant::now();
+            // what `formation launch --plant` shows as the run's progress
+            let since = first.map_or(Duration::ZERO, |f| f.elapsed());
+            eprintln!("{}", process::Progress::of(judge.world(), since));
+        }
         if judge.done() {
             break Ok(());
         }
@@ -147,15 +157,15 @@ fn run(args: &Args, ros: ros_shell::ros_args::RosArgs) -> Result<i32, Abort> {
             mode: Mode::Distributed,
             clock: args.node.clock,
             wall_s: first.map_or(0.0, |f| f.elapsed().as_secs_f64()),
-            processes: 1,
+            processes: args.processes,
         },
     );
     summary.observed = Some(Observed {
         source: "odometry".into(),
         samples: c.samples,
-        refused_stale: c.stale,
-        refused_not_finite: c.not_finite,
-        refused_not_unit: c.not_unit,
+        refused_stale: c.refused.stale,
+        refused_not_finite: c.refused.not_finite,
+        refused_not_unit: c.refused.not_unit,
         outside_the_run: c.out_of_run,
         missing_ticks: c.missing_ticks,
         ticks_without_u: c.ticks_without_u,
@@ -168,7 +178,7 @@ fn run(args: &Args, ros: ros_shell::ros_args::RosArgs) -> Result<i32, Abort> {
         w.tick(),
         c.samples,
         c.missing_ticks,
-        c.stale + c.not_finite + c.not_unit + c.out_of_run,
+        c.refused.total() + c.out_of_run,
         summary.all_specs_held,
         args.out.display()
     );

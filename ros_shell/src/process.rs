@@ -229,6 +229,19 @@ impl Progress {
     }
 }
 
+impl Progress {
+    /// The progress of world `w`, `elapsed` after its tick 0.
+    pub fn of(w: &formation_core::World, elapsed: std::time::Duration) -> Progress {
+        Progress {
+            tick: w.tick(),
+            ticks: w.scenario().ticks(),
+            t: w.time(),
+            max_edge_error: w.edge_errors().into_iter().fold(0.0, f64::max),
+            ticks_per_s: w.tick() as f64 / elapsed.as_secs_f64().max(1e-9),
+        }
+    }
+}
+
 impl std::fmt::Display for Progress {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(

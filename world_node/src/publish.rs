@@ -237,14 +237,7 @@ impl WorldNode {
             return;
         }
         self.last_progress = Instant::now();
-        let p = ros_shell::process::Progress {
-            tick: w.tick(),
-            ticks: self.s.ticks(),
-            t: w.time(),
-            max_edge_error: w.edge_errors().into_iter().fold(0.0, f64::max),
-            ticks_per_s: w.tick() as f64 / self.t0.elapsed().as_secs_f64().max(1e-9),
-        };
-        eprintln!("{p}");
+        eprintln!("{}", ros_shell::process::Progress::of(w, self.t0.elapsed()));
     }
 
     /// Announces the end and gives the agents a moment to read it (they exit on DONE/FAILED),

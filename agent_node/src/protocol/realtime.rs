@@ -86,16 +86,18 @@ impl Realtime {
             return;
         }
         for (i, st) in m.states.into_iter().enumerate() {
-            if self.latest[i].as_ref().map(|o| o.tick) == Some(st.tick) {
-                self.asked_again = Some(st.tick);
-            }
             self.on_body(i, st, now);
         }
     }
 
     /// Body i's state (from `/world/states` or a per-body source, `crate::source`), received
-    /// at `now`: kept if it is not older than the one held.
+    /// at `now`: kept if it is not older than the one held. The same tick again is the plant
+    /// asking for a u it did not get (world_node and plants/mujoco_plant.py repeat tick 0
+    /// until every agent answered it).
     pub fn on_body(&mut self, i: usize, st: StateMsg, now: Instant) {
+        if self.latest[i].as_ref().map(|o| o.tick) == Some(st.tick) {
+            self.asked_again = Some(st.tick);
+        }
         if self.latest[i].as_ref().is_none_or(|o| st.tick >= o.tick) {
             self.latest[i] = Some(st);
             self.last_state = now;

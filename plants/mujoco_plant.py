@@ -1,0 +1,399 @@
+#!/usr/bin/env python3
+"""A MuJoCo plant for the formation agents: an rclpy node (`/mujoco_plant`) that integrates the
+bodies with MuJoCo (a physics engine this project did not write) and speaks only standard
+per-robot topics.
+
+* Builds one free body per agent from a resolved scenario file (`formation check FILE
+  --resolved OUT.yaml` writes one; `formation launch --plant mujoco` does it for you): mass,
+  principal inertia, radius (a sphere geom), the initial pose; the obstacles are static sphere
+  geoms; gravity along -z. Contacts stay on: a collision is a physical event here, and the
+  monitor sees the penetration.
+* Subscribes to `/agent_<i>/wrench` (geometry_msgs/WrenchStamped, world frame, at the body's
+  centre of mass) and applies each agent's newest wrench at every physics step (zero-order hold).
+  A wrench with a NaN or infinite number is refused and counted (the last good one stays); one
+  above the scenario's `max_force` / `max_torque` is scaled down to the bound and counted.
+* Publishes, at every control tick k (t = k * control_period), `/agent_<i>/odom`
+  (nav_msgs/Odometry: frame `world` (ENU, REP 103), child frame `agent_<i>`, twist in the child
+  frame as REP 105 defines it) and `/clock` (rosgraph_msgs/Clock, the simulated time).
+* Realtime: tick k+1 is published at wall time start + (k+1) * period. Until every agent has
+  sent a first wrench, tick 0 is published again every period (the agents start on it).
+* Ends after the run's last tick (t_final), with a summary line on stderr.
+
+Topic names are remappable with `--ros-args -r`. Exit status: 0 done, 2 bad input, 3 failed
+(no agent within the start-up timeout), 130 interrupted. docs/plants.md has the details.
+"""
+
+import argparse
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+class BadInput(Exception):
+    """A scenario or argument that cannot be used; the message says what and where."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry (DESIGN.md: R = Rx(phi) Ry(theta) Rz(psi), quaternion qx(phi) qy(theta) qz(psi))
+# ---------------------------------------------------------------------------------------------
+
+def quat_mul(a, b):
+    """Hamilton product of two (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+def quat_of_euler(phi, theta, psi):
+    """The (w, x, y, z) quaternion of R = Rx(phi) Ry(theta) Rz(psi)."""
+    qx = (math.cos(phi / 2), math.sin(phi / 2), 0.0, 0.0)
+    qy = (math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0)
+    qz = (math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2))
+    return quat_mul(quat_mul(qx, qy), qz)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenario (resolved form: every agent carries its own numbers)
+# ---------------------------------------------------------------------------------------------
+
+def _number(path, where, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise BadInput(f"{path}: {where}: expected a finite number, found {value!r}"
+                       f" (give the resolved scenario: formation check FILE --resolved OUT.yaml)")
+    return float(value)
+
+
+def _vector(path, where, value, n):
+    if not isinstance(value, list) or len(value) != n:
+        raise BadInput(f"{path}: {where}: expected a list of {n} numbers, found {value!r}"
+                       f" (give the resolved scenario: formation check FILE --resolved OUT.yaml)")
+    return [_number(path, f"{where}[{k}]", v) for k, v in enumerate(value)]
+
+
+def _get(path, where, table, key):
+    if not isinstance(table, dict) or key not in table or table[key] is None:
+        raise BadInput(f"{path}: {where}.{key}: missing"
+                       f" (give the resolved scenario: formation check FILE --resolved OUT.yaml)")
+    return table[key]
+
+
+def load_scenario(path):
+    """What the plant needs from a resolved scenario file, checked."""
+    import yaml
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except OSError as e:
+        raise BadInput(f"cannot read the scenario {path}: {e.strerror}") from e
+    except yaml.YAMLError as e:
+        raise BadInput(f"{path}: not YAML: {e}") from e
+    if not isinstance(doc, dict):
+        raise BadInput(f"{path}: expected a mapping at the top level")
+    sim = _get(path, "", doc, "simulation")
+    out = {
+        "name": str(doc.get("name", Path(path).stem)),
+        "t_final": _number(path, "simulation.t_final", _get(path, "simulation", sim, "t_final")),
+        "period": _number(path, "simulation.control_period",
+                          _get(path, "simulation", sim, "control_period")),
+        "physics_step": _number(path, "simulation.physics_step",
+                                _get(path, "simulation", sim, "physics_step")),
+        "gravity": _number(path, "simulation.gravity", _get(path, "simulation", sim, "gravity")),
+        "agents": [],
+        "obstacles": [],
+    }
+    if out["period"] <= 0 or out["physics_step"] <= 0 or out["physics_step"] > out["period"]:
+        raise BadInput(f"{path}: simulation: need 0 < physics_step <= control_period, found "
+                       f"physics_step {out['physics_step']}, control_period {out['period']}")
+    agents = _get(path, "", doc, "agents")
+    if not isinstance(agents, list) or not agents:
+        raise BadInput(f"{path}: agents: expected a non-empty list")
+    for n, a in enumerate(agents):
+        w = f"agents[{n}]"
+        agent = {
+            "id": int(_number(path, f"{w}.id", _get(path, w, a, "id"))),
+            "position": _vector(path, f"{w}.position", _get(path, w, a, "position"), 3),
+            "orientation": _vector(path, f"{w}.orientation", a.get("orientation", [0, 0, 0]), 3),
+            "radius": _number(path, f"{w}.radius", _get(path, w, a, "radius")),
+            "mass": _number(path, f"{w}.mass", _get(path, w, a, "mass")),
+            "inertia": _vector(path, f"{w}.inertia", _get(path, w, a, "inertia"), 3),
+            "max_force": a.get("max_force"),
+            "max_torque": a.get("max_torque"),
+        }
+        for bound in ("max_force", "max_torque"):
+            if agent[bound] is not None:
+                agent[bound] = _number(path, f"{w}.{bound}", agent[bound])
+        if agent["mass"] <= 0 or agent["radius"] <= 0 or min(agent["inertia"]) <= 0:
+            raise BadInput(f"{path}: {w}: mass, radius and inertia must be positive")
+        out["agents"].append(agent)
+    for n, o in enumerate(doc.get("obstacles") or []):
+        w = f"obstacles[{n}]"
+        out["obstacles"].append({
+            "center": _vector(path, f"{w}.center", _get(path, w, o, "center"), 3),
+            "radius": _number(path, f"{w}.radius", _get(path, w, o, "radius")),
+        })
+    return out
+
+
+def mjcf(s, integrator):
+    """The MJCF model of scenario `s`: one free body per agent (body frame = principal axes at
+    the centre of mass), static sphere geoms for the obstacles."""
+    f = lambda v: " ".join(repr(float(x)) for x in v)  # noqa: E731 (exact decimal round trip)
+    bodies = []
+    for a in s["agents"]:
+        q = quat_of_euler(*a["orientation"])
+        bodies.append(
+            f'<body name="agent_{a["id"]}" pos="{f(a["position"])}" quat="{f(q)}">'
+            f'<freejoint name="agent_{a["id"]}"/>'
+            f'<inertial pos="0 0 0" mass="{a["mass"]!r}" diaginertia="{f(a["inertia"])}"/>'
+            f'<geom type="sphere" size="{a["radius"]!r}" mass="0" rgba="0.2 0.5 0.9 1"/>'
+            f'</body>')
+    obstacles = [
+        f'<geom name="obstacle_{n + 1}" type="sphere" pos="{f(o["center"])}" '
+        f'size="{o["radius"]!r}" rgba="0.8 0.3 0.2 1"/>'
+        for n, o in enumerate(s["obstacles"])
+    ]
+    return (f'<mujoco model="{s["name"]}">'
+            f'<compiler angle="radian" inertiafromgeom="false"/>'
+            f'<option timestep="{s["physics_step"]!r}" gravity="0 0 {-s["gravity"]!r}" '
+            f'integrator="{integrator}"/>'
+            f'<worldbody>{"".join(obstacles)}{"".join(bodies)}</worldbody></mujoco>')
+
+
+# ---------------------------------------------------------------------------------------------
+# The plant
+# ---------------------------------------------------------------------------------------------
+
+class Plant:
+    """The MuJoCo model and data, and the held wrenches; no ROS in here."""
+
+    def __init__(self, s, integrator):
+        import mujoco
+        import numpy as np
+        self.mj, self.np = mujoco, np
+        self.s = s
+        self.model = mujoco.MjModel.from_xml_string(mjcf(s, integrator))
+        self.data = mujoco.MjData(self.model)
+        self.body = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"agent_{a['id']}")
+                     for a in s["agents"]]
+        joint = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, f"agent_{a['id']}")
+                 for a in s["agents"]]
+        self.qpos = [int(self.model.jnt_qposadr[j]) for j in joint]
+        self.qvel = [int(self.model.jnt_dofadr[j]) for j in joint]
+        self.substeps = max(1, round(s["period"] / s["physics_step"]))
+        mujoco.mj_forward(self.model, self.data)
+        self.wrench = [np.zeros(6) for _ in s["agents"]]
+        self.received = [0] * len(s["agents"])
+        self.refused = 0
+        self.clipped = 0
+
+    def set_wrench(self, i, u):
+        """Agent i's newest wrench [fx fy fz tx ty tz] (world frame): held from now on."""
+        np = self.np
+        u = np.asarray(u, dtype=float)
+        if not np.all(np.isfinite(u)):
+            self.refused += 1
+            return
+        a = self.s["agents"][i]
+        for part, bound in ((slice(0, 3), a["max_force"]), (slice(3, 6), a["max_torque"])):
+            norm = float(np.linalg.norm(u[part]))
+            if bound is not None and norm > bound:
+                u[part] *= bound / norm
+                self.clipped += 1
+        self.wrench[i] = u
+        self.received[i] += 1
+
+    def step_period(self):
+        """One control period: `substeps` physics steps with the held wrenches."""
+        for i, b in enumerate(self.body):
+            self.data.xfrc_applied[b, :] = self.wrench[i]
+        for _ in range(self.substeps):
+            self.mj.mj_step(self.model, self.data)
+
+    def state(self, i):
+        """Body i: position, (w, x, y, z) quaternion, and the twist in the body frame (REP 105)."""
+        np = self.np
+        qp, qv = self.qpos[i], self.qvel[i]
+        p = self.data.qpos[qp:qp + 3].copy()
+        q = self.data.qpos[qp + 3:qp + 7].copy()
+        q /= np.linalg.norm(q)
+        v_world = self.data.qvel[qv:qv + 3]
+        omega_body = self.data.qvel[qv + 3:qv + 6].copy()  # a free joint's angular dofs: body frame
+        rot = np.zeros(9)
+        self.mj.mju_quat2Mat(rot, q)
+        v_body = rot.reshape(3, 3).T @ v_world
+        return p, q, v_body, omega_body
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(
+        prog="mujoco_plant.py",
+        description="MuJoCo plant for the formation agents (rclpy node /mujoco_plant): "
+                    "wrenches in, odometry and /clock out, on the wall clock.")
+    ap.add_argument("--scenario", required=True,
+                    help="resolved scenario file (formation check FILE --resolved OUT.yaml)")
+    ap.add_argument("--domain", type=int, default=None,
+                    help="ROS domain id (default: ROS_DOMAIN_ID, else 0)")
+    ap.add_argument("--integrator", default="RK4",
+                    choices=["Euler", "RK4", "implicit", "implicitfast"],
+                    help="MuJoCo integrator (default RK4, as world_node's order)")
+    ap.add_argument("--odom-readers", type=int, default=1,
+                    help="wait until every /agent_<i>/odom has this many readers (default 1)")
+    ap.add_argument("--startup-timeout", type=float, default=60.0,
+                    help="seconds to wait for the readers and for every agent's first wrench")
+    return ap.parse_args(argv)
+
+
+STOP = []
+
+
+def _on_signal(sig, _frame):
+    STOP.append(sig)
+
+
+def main(argv=None):
+    import rclpy
+    argv = sys.argv[1:] if argv is None else argv
+    # `--ros-args ...` goes to rclpy (remapping), the rest to argparse.
+    ros = []
+    if "--ros-args" in argv:
+        k = argv.index("--ros-args")
+        argv, ros = argv[:k], argv[k:]
+    args = parse_args(argv)
+    try:
+        s = load_scenario(args.scenario)
+        plant = Plant(s, args.integrator)
+    except BadInput as e:
+        print(f"mujoco_plant: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as e:  # MuJoCo refusing the model
+        print(f"mujoco_plant: {args.scenario}: MuJoCo cannot build the model: {e}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _on_signal)
+    init = {"args": ["mujoco_plant"] + ros}
+    if args.domain is not None:
+        init["domain_id"] = args.domain
+    rclpy.init(**init)
+    try:
+        return run(plant, s, args)
+    finally:
+        rclpy.try_shutdown()
+
+
+def run(plant, s, args):
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    node = Node("mujoco_plant")
+    log = node.get_logger()
+    ids = [a["id"] for a in s["agents"]]
+    # Rclpy's default profile (reliable, volatile, keep-last 10), as world_node's odometry.
+    odom_pubs = [node.create_publisher(Odometry, f"/agent_{i}/odom", 10) for i in ids]
+    clock_pub = node.create_publisher(Clock, "/clock", 10)
+    # Best effort: only the newest wrench counts; matches the agents' reliable writers.
+    newest = QoSProfile(depth=16, reliability=ReliabilityPolicy.BEST_EFFORT)
+    last_stamp = [-1] * len(ids)
+
+    def on_wrench(i):
+        def cb(m):
+            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            if stamp < last_stamp[i]:
+                return  # an older wrench than the one held (reordered): not applied
+            last_stamp[i] = stamp
+            f, t = m.wrench.force, m.wrench.torque
+            plant.set_wrench(i, [f.x, f.y, f.z, t.x, t.y, t.z])
+        return cb
+
+    for n, i in enumerate(ids):
+        node.create_subscription(WrenchStamped, f"/agent_{i}/wrench", on_wrench(n), newest)
+
+    def spin_until(deadline):
+        while not STOP:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            rclpy.spin_once(node, timeout_sec=min(left, 0.05))
+
+    def publish(k):
+        ns = round(k * s["period"] * 1e9)
+        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        clock_pub.publish(Clock(clock=stamp))
+        for n, i in enumerate(ids):
+            p, q, v, w = plant.state(n)
+            m = Odometry()
+            m.header.stamp = stamp
+            m.header.frame_id = "world"
+            m.child_frame_id = f"agent_{i}"
+            pose = m.pose.pose
+            pose.position.x, pose.position.y, pose.position.z = (float(x) for x in p)
+            pose.orientation.w, pose.orientation.x, pose.orientation.y, pose.orientation.z = (
+                float(x) for x in q)
+            tw = m.twist.twist
+            tw.linear.x, tw.linear.y, tw.linear.z = (float(x) for x in v)
+            tw.angular.x, tw.angular.y, tw.angular.z = (float(x) for x in w)
+            odom_pubs[n].publish(m)
+
+    ticks = round(s["t_final"] / s["period"])
+    t_start = time.monotonic()
+    # Start-up: the readers of every odometry topic, then every agent's first wrench.
+    while not STOP:
+        lacking = [f"/agent_{i}/odom ({node.count_subscribers(f'/agent_{i}/odom')} of "
+                   f"{args.odom_readers} readers)"
+                   for i in ids if node.count_subscribers(f"/agent_{i}/odom") < args.odom_readers]
+        if not lacking:
+            break
+        if time.monotonic() - t_start > args.startup_timeout:
+            log.error(f"start-up timed out after {args.startup_timeout:.0f} s: " + "; ".join(lacking))
+            return EXIT_FAILED
+        spin_until(time.monotonic() + 0.1)
+    log.info(f"scenario {s['name']!r}: {len(ids)} bodies, {ticks} ticks of {s['period']} s, "
+             f"{plant.substeps} MuJoCo steps of {s['physics_step']} s ({args.integrator}) each")
+    period = s["period"]
+    while not STOP and not all(plant.received):
+        publish(0)
+        if time.monotonic() - t_start > args.startup_timeout:
+            silent = [f"/agent_{i}/wrench" for n, i in enumerate(ids) if not plant.received[n]]
+            log.error(f"no wrench within {args.startup_timeout:.0f} s on: " + ", ".join(silent))
+            return EXIT_FAILED
+        spin_until(time.monotonic() + period)
+    # The run, on the wall clock.
+    t0 = time.monotonic()
+    late, worst = 0, 0.0
+    for k in range(1, ticks + 1):
+        if STOP:
+            break
+        spin_until(t0 + k * period)
+        behind = time.monotonic() - (t0 + k * period)
+        if behind > period:
+            late += 1
+            worst = max(worst, behind)
+        plant.step_period()
+        publish(k)
+    wall = time.monotonic() - t0
+    summary = (f"{k if STOP else ticks} of {ticks} ticks in {wall:.2f} s; wrenches applied "
+               f"{sum(plant.received)}, refused (not finite) {plant.refused}, scaled to the "
+               f"actuator bound {plant.clipped}; {late} ticks more than a period late "
+               f"(worst {worst * 1e3:.1f} ms)")
+    if STOP:
+        log.info(f"stopped by signal {STOP[0]} after {summary}")
+        return EXIT_INTERRUPTED
+    log.info(f"done: {summary}")
+    # A moment for the last samples to reach the readers before the participant goes.
+    spin_until(time.monotonic() + 0.3)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
