@@ -11,7 +11,10 @@ per-robot topics.
 * Subscribes to `/agent_<i>/wrench` (geometry_msgs/WrenchStamped, world frame, at the body's
   centre of mass) and applies each agent's newest wrench at every physics step (zero-order hold).
   A wrench with a NaN or infinite number is refused and counted (the last good one stays); one
-  above the scenario's `max_force` / `max_torque` is scaled down to the bound and counted.
+  above the scenario's `max_force` / `max_torque` is scaled down to the bound and counted. A
+  wrench more than `--max-u-age` ticks older than the plant's tick (its agent is late, stuck or
+  gone) is replaced by the fail-safe wrench, as world_node does: gravity compensation and
+  damping, `-k v + m g e3` (the body brakes and hovers), counted per agent.
 * Publishes, at every control tick k (t = k * control_period), `/agent_<i>/odom`
   (nav_msgs/Odometry: frame `world` (ENU, REP 103), child frame `agent_<i>`, twist in the child
   frame as REP 105 defines it) and `/clock` (rosgraph_msgs/Clock, the simulated time).
@@ -124,6 +127,7 @@ def load_scenario(path):
             "inertia": _vector(path, f"{w}.inertia", _get(path, w, a, "inertia"), 3),
             "max_force": a.get("max_force"),
             "max_torque": a.get("max_torque"),
+            "k": _number(path, f"{w}.k", _get(path, w, a, "k")),
         }
         for bound in ("max_force", "max_torque"):
             if agent[bound] is not None:
@@ -188,12 +192,20 @@ class Plant:
         self.substeps = max(1, round(s["period"] / s["physics_step"]))
         mujoco.mj_forward(self.model, self.data)
         self.wrench = [np.zeros(6) for _ in s["agents"]]
+        # The tick each held wrench was computed for (None: none yet).
+        self.wrench_tick = [None] * len(s["agents"])
         self.received = [0] * len(s["agents"])
+        self.fail_safe_ticks = [0] * len(s["agents"])
+        # (tick, agent index, newest wrench tick or None) when a body goes onto the fail-safe
+        # wrench, and (tick, agent index, None) when it comes off it: for the log.
+        self.events = []
+        self.on_fail_safe = [False] * len(s["agents"])
         self.refused = 0
         self.clipped = 0
 
-    def set_wrench(self, i, u):
-        """Agent i's newest wrench [fx fy fz tx ty tz] (world frame): held from now on."""
+    def set_wrench(self, i, u, tick):
+        """Agent i's newest wrench [fx fy fz tx ty tz] (world frame), computed for `tick`:
+        held from now on."""
         np = self.np
         u = np.asarray(u, dtype=float)
         if not np.all(np.isfinite(u)):
@@ -206,12 +218,35 @@ class Plant:
                 u[part] *= bound / norm
                 self.clipped += 1
         self.wrench[i] = u
+        self.wrench_tick[i] = tick
         self.received[i] += 1
 
-    def step_period(self):
-        """One control period: `substeps` physics steps with the held wrenches."""
+    def fail_safe(self, i):
+        """Gravity compensation and damping, `-k v + m g e3` (world frame): brake and hover."""
+        np = self.np
+        a = self.s["agents"][i]
+        qv = self.qvel[i]
+        rot = np.zeros(9)
+        self.mj.mju_quat2Mat(rot, self.data.qpos[self.qpos[i] + 3:self.qpos[i] + 7])
+        v = self.data.qvel[qv:qv + 3]
+        omega_world = rot.reshape(3, 3) @ self.data.qvel[qv + 3:qv + 6]
+        f = -a["k"] * v + np.array([0.0, 0.0, a["mass"] * self.s["gravity"]])
+        return np.concatenate([f, -a["k"] * omega_world])
+
+    def step_period(self, k, max_u_age):
+        """One control period from tick k: `substeps` physics steps with the held wrenches
+        (the fail-safe wrench for a body whose wrench is more than `max_u_age` ticks old)."""
         for i, b in enumerate(self.body):
-            self.data.xfrc_applied[b, :] = self.wrench[i]
+            held = self.wrench_tick[i]
+            stale = held is None or k - held > max_u_age
+            if stale != self.on_fail_safe[i]:
+                self.on_fail_safe[i] = stale
+                self.events.append((k, i, held if stale else None))
+            if stale:
+                self.fail_safe_ticks[i] += 1
+                self.data.xfrc_applied[b, :] = self.fail_safe(i)
+            else:
+                self.data.xfrc_applied[b, :] = self.wrench[i]
         for _ in range(self.substeps):
             self.mj.mj_step(self.model, self.data)
 
@@ -242,6 +277,9 @@ def parse_args(argv):
     ap.add_argument("--integrator", default="RK4",
                     choices=["Euler", "RK4", "implicit", "implicitfast"],
                     help="MuJoCo integrator (default RK4, as world_node's order)")
+    ap.add_argument("--max-u-age", type=int, default=5,
+                    help="ticks a wrench is held before the fail-safe wrench replaces it "
+                         "(default 5, as world_node)")
     ap.add_argument("--odom-readers", type=int, default=1,
                     help="wait until every /agent_<i>/odom has this many readers (default 1)")
     ap.add_argument("--startup-timeout", type=float, default=60.0,
@@ -306,6 +344,8 @@ def run(plant, s, args):
     newest = QoSProfile(depth=16, reliability=ReliabilityPolicy.BEST_EFFORT)
     last_stamp = [-1] * len(ids)
 
+    period_ns = round(s["period"] * 1e9)
+
     def on_wrench(i):
         def cb(m):
             stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
@@ -313,11 +353,24 @@ def run(plant, s, args):
                 return  # an older wrench than the one held (reordered): not applied
             last_stamp[i] = stamp
             f, t = m.wrench.force, m.wrench.torque
-            plant.set_wrench(i, [f.x, f.y, f.z, t.x, t.y, t.z])
+            plant.set_wrench(i, [f.x, f.y, f.z, t.x, t.y, t.z], round(stamp / period_ns))
         return cb
 
-    for n, i in enumerate(ids):
-        node.create_subscription(WrenchStamped, f"/agent_{i}/wrench", on_wrench(n), newest)
+    subs = [node.create_subscription(WrenchStamped, f"/agent_{i}/wrench", on_wrench(n), newest)
+            for n, i in enumerate(ids)]
+
+    def drain():
+        # The executor runs one callback per spin_once, and a spin_once costs about a
+        # millisecond: with many agents the later subscriptions starved (measured: 8 agents,
+        # agent_8's wrench more than 5 ticks old on 41 ticks). After each wake-up every
+        # subscription is emptied here (rclpy's own take, as its executor does).
+        for n, sub in enumerate(subs):
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                sub.callback(got[0])
 
     def spin_until(deadline):
         while not STOP:
@@ -325,6 +378,7 @@ def run(plant, s, args):
             if left <= 0:
                 return
             rclpy.spin_once(node, timeout_sec=min(left, 0.05))
+            drain()
 
     def publish(k):
         ns = round(k * s["period"] * 1e9)
@@ -379,13 +433,24 @@ def run(plant, s, args):
         if behind > period:
             late += 1
             worst = max(worst, behind)
-        plant.step_period()
+        plant.step_period(k - 1, args.max_u_age)
         publish(k)
+        for tick, n, held in plant.events:
+            if held is None and tick > 0 and plant.fail_safe_ticks[n]:
+                log.info(f"tick {tick}: agent_{ids[n]}'s wrench is back")
+            elif held is not None or tick > 0:
+                log.warning(f"tick {tick}: agent_{ids[n]}: no wrench younger than "
+                            f"{args.max_u_age} ticks (newest: tick {held}): fail-safe wrench")
+        plant.events.clear()
     wall = time.monotonic() - t0
+    fail_safe = ", ".join(f"agent_{i} {c}" for i, c in zip(ids, plant.fail_safe_ticks) if c)
     summary = (f"{k if STOP else ticks} of {ticks} ticks in {wall:.2f} s; wrenches applied "
                f"{sum(plant.received)}, refused (not finite) {plant.refused}, scaled to the "
-               f"actuator bound {plant.clipped}; {late} ticks more than a period late "
-               f"(worst {worst * 1e3:.1f} ms)")
+               f"actuator bound {plant.clipped}; fail-safe wrench (no wrench younger than "
+               f"{args.max_u_age} ticks) on {fail_safe or 'no'} ticks; {late} ticks more than "
+               f"a period late (worst {worst * 1e3:.1f} ms)")
+    if fail_safe:
+        log.warning(f"bodies held on the fail-safe wrench: {fail_safe} ticks")
     if STOP:
         log.info(f"stopped by signal {STOP[0]} after {summary}")
         return EXIT_INTERRUPTED
