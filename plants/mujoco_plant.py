@@ -284,7 +284,26 @@ def parse_args(argv):
                     help="wait until every /agent_<i>/odom has this many readers (default 1)")
     ap.add_argument("--startup-timeout", type=float, default=60.0,
                     help="seconds to wait for the readers and for every agent's first wrench")
+    # Testing only: bad odometry on purpose, to show what the agents and the monitor do.
+    ap.add_argument("--inject-fault", action="append", default=[], type=parse_fault,
+                    help=argparse.SUPPRESS)
     return ap.parse_args(argv)
+
+
+def parse_fault(text):
+    """`KIND:AGENT@TICK[+TICKS]`: nan-pose (a NaN position), stamp-back (the stamp of 10 ticks
+    earlier), silent (no odometry of that body for TICKS ticks)."""
+    try:
+        kind, rest = text.split(":", 1)
+        agent, at = rest.split("@", 1)
+        tick, _, span = at.partition("+")
+        fault = (kind, int(agent), int(tick), int(span or 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected KIND:AGENT@TICK[+TICKS]")
+    if kind not in ("nan-pose", "stamp-back", "silent"):
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown fault {kind!r} "
+                                         "(nan-pose, stamp-back, silent)")
+    return fault
 
 
 STOP = []
@@ -380,14 +399,26 @@ def run(plant, s, args):
             rclpy.spin_once(node, timeout_sec=min(left, 0.05))
             drain()
 
-    def publish(k):
+    def stamp_of(k):
         ns = round(k * s["period"] * 1e9)
-        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def fault(kind, agent, k):
+        return any(f[0] == kind and f[1] == agent and f[2] <= k < f[2] + f[3]
+                   for f in args.inject_fault)
+
+    def publish(k):
+        stamp = stamp_of(k)
         clock_pub.publish(Clock(clock=stamp))
         for n, i in enumerate(ids):
+            if fault("silent", i, k):
+                continue
             p, q, v, w = plant.state(n)
+            if fault("nan-pose", i, k):
+                p = p.copy()
+                p[0] = math.nan
             m = Odometry()
-            m.header.stamp = stamp
+            m.header.stamp = stamp_of(k - 10) if fault("stamp-back", i, k) else stamp
             m.header.frame_id = "world"
             m.child_frame_id = f"agent_{i}"
             pose = m.pose.pose

@@ -65,6 +65,10 @@ pub struct Agent {
     pub uncertified: u64,
     /// Ticks at which the potential was undefined (fail-safe wrench).
     pub fail_safe_ticks: u64,
+    /// Realtime: ticks I braked on because another body's state was too old
+    /// ([`Agent::brake`]), and the bodies of the stall now.
+    pub stalled_ticks: u64,
+    stalled: Vec<usize>,
     /// Ticks I answered, and the last one.
     pub answered: u64,
     pub last_tick: u64,
@@ -103,6 +107,8 @@ impl Agent {
             safety: Vec::new(),
             uncertified: 0,
             fail_safe_ticks: 0,
+            stalled_ticks: 0,
+            stalled: Vec::new(),
             answered: 0,
             last_tick: 0,
             not_controller_since: None,
@@ -225,6 +231,41 @@ impl Agent {
             self.safety.push(r);
         }
         outcome.u
+    }
+
+    /// My wrench for tick k when another body's state is too old to compute from (`stale`:
+    /// their indices): the fail-safe wrench from my own state, brake and hover. Logged when a
+    /// stall begins; counted.
+    pub fn brake(&mut self, k: u64, own: &StateMsg, stale: &[usize]) -> Vector6<f64> {
+        if self.stalled.as_slice() != stale {
+            if !stale.is_empty() {
+                let who: Vec<String> = stale
+                    .iter()
+                    .map(|&j| format!("/agent_{}", self.ids[j]))
+                    .collect();
+                warn!(
+                    "{}: tick {k}: no recent state of {}: braking (fail-safe wrench) until it comes",
+                    self.name,
+                    who.join(", ")
+                );
+            }
+            self.stalled = stale.to_vec();
+        }
+        self.last_tick = k;
+        self.answered += 1;
+        self.stalled_ticks += 1;
+        control::fail_safe(&self.s, self.me, &cv::state_of(own))
+    }
+
+    /// A complete set of recent states again after a stall.
+    pub fn unstalled(&mut self, k: u64) {
+        if !self.stalled.is_empty() {
+            info!(
+                "{}: tick {k}: every body's state is recent again: computing",
+                self.name
+            );
+            self.stalled.clear();
+        }
     }
 
     /// Whether this process may answer a tick whose state of me is `st`: not when the world

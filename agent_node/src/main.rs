@@ -54,6 +54,12 @@ struct Args {
     /// state this agent computes from) are left out of the sum.
     #[arg(long, default_value_t = 5)]
     max_terms_age: u64,
+    /// Realtime: when another body's newest state is more than this many ticks older than
+    /// this agent's own (that body stopped publishing, or its samples are refused), the agent
+    /// brakes (the fail-safe wrench: gravity compensation and damping) instead of computing
+    /// from it, until it is fresh again.
+    #[arg(long, default_value_t = 5)]
+    max_state_age: u64,
     /// Where the bodies' states come from: `world` (`/world/states`) or `odometry`
     /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, realtime only; docs/distributed.md,
     /// "State sources").
@@ -218,6 +224,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
             wire.mode,
             set.timeouts,
             set.max_terms_age,
+            set.max_state_age,
             &a,
             Instant::now(),
         ));
@@ -482,6 +489,7 @@ impl Wire {
             serde_json::json!({
                 "inbox": c,
                 "fail_safe_ticks": a.fail_safe_ticks,
+                "stalled_ticks": a.stalled_ticks,
                 "terms_resent": p.map_or(0, Protocol::terms_resent),
                 "u_resent": self.u_resent,
                 "lines_opened": self.lines_opened,

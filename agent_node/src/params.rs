@@ -16,6 +16,9 @@ pub struct Settings {
     pub timeouts: Timeouts,
     /// Realtime: other agents' terms older than this many ticks are left out.
     pub max_terms_age: u64,
+    /// Realtime: a body's state older than this many ticks (relative to my own) makes me
+    /// brake instead of computing from it.
+    pub max_state_age: u64,
 }
 
 impl Settings {
@@ -23,6 +26,7 @@ impl Settings {
         Settings {
             timeouts: Timeouts::from_params(p),
             max_terms_age: p.i64("max_terms_age") as u64,
+            max_state_age: p.i64("max_state_age") as u64,
         }
     }
 }
@@ -85,6 +89,14 @@ pub fn agent_params(
             "max_terms_age",
             Value::Integer(args.max_terms_age as i64),
             "Realtime: other agents' terms older than this many ticks are left out (--max-terms-age)",
+        )
+        .range(0.0, 1e9),
+    );
+    p.declare(
+        Param::startup(
+            "max_state_age",
+            Value::Integer(args.max_state_age as i64),
+            "Realtime: a body's state more than this many ticks older than mine makes this agent brake (--max-state-age)",
         )
         .range(0.0, 1e9),
     );

@@ -104,6 +104,10 @@ pub struct LaunchArgs {
     /// writes OUT itself).
     #[arg(long)]
     pub monitor: bool,
+    /// Testing only: one more argument for the MuJoCo plant (repeatable), e.g.
+    /// `--plant-arg=--inject-fault=silent:3@400+30`.
+    #[arg(long, hide = true, allow_hyphen_values = true)]
+    pub plant_arg: Vec<String>,
 }
 
 /// The `--ros-args -p ...` arguments of `--param` for the node `name` (`world`, `agent_<id>`).
@@ -488,7 +492,11 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             Some(p) => procs.push(spawn(
                 "/mujoco_plant",
                 &p.python,
-                &p.args(&resolved, domain, n + 1, args.startup_timeout),
+                &[
+                    p.args(&resolved, domain, n + 1, args.startup_timeout),
+                    args.plant_arg.clone(),
+                ]
+                .concat(),
                 &logs.join("mujoco_plant.log"),
                 domain,
                 placement.cpu(0),

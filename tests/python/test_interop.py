@@ -101,7 +101,7 @@ WORLD_PARAMS = {
 }
 AGENT_PARAMS = {
     "clock", "control_period", "control_rate", "domain_id", "gravity", "id", "inertia", "k",
-    "kappa", "law", "mass", "max_terms_age", "neighbors", "radius", "safety_decay",
+    "kappa", "law", "mass", "max_state_age", "max_terms_age", "neighbors", "radius", "safety_decay",
     "safety_delay", "scenario", "scenario_name", "sensing_radius", "startup_timeout",
     "tick_timeout", "use_sim_time",
 }

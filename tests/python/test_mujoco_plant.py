@@ -248,3 +248,57 @@ def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(
     # not asserted.
     rows.append("  plant: " + done[-1].split("done: ", 1)[1])
     print("\n".join(rows))
+
+
+def _stats(log):
+    """The `STATS {...}` line of a node's log."""
+    for line in reversed(log.read_text().splitlines()):
+        if line.startswith("STATS "):
+            return json.loads(line[len("STATS "):])
+    raise AssertionError(f"no STATS line in {log}")
+
+
+@needs_root
+def test_bad_odometry_is_refused_and_a_silent_body_makes_the_others_brake(tmp_path):
+    """The plant sends a NaN pose of body 2 at tick 200, a stamp 10 ticks back for body 2 at
+    tick 300, and nothing of body 3 for ticks 400-429 (8 s of the paper scenario)."""
+    assert not ROOT_MISSING, ROOT_MISSING
+    import yaml
+    resolved = tmp_path / "paper.resolved.yaml"
+    subprocess.run([str(FORMATION), "check", str(REPO / "config/paper.yaml"), "--resolved",
+                    str(resolved)], check=True, capture_output=True)
+    doc = yaml.safe_load(resolved.read_text())
+    doc["simulation"]["t_final"] = 8.0
+    short = tmp_path / "paper8.yaml"
+    short.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "run"
+    faults = ["nan-pose:2@200", "stamp-back:2@300", "silent:3@400+30"]
+    cmd = ["unshare", "-n", "sh", "-c", NETNS, str(FORMATION), "launch", str(short),
+           "--plant", "mujoco", "--python", sys.executable, "--out", str(out), "-q"]
+    cmd += [f"--plant-arg=--inject-fault={f}" for f in faults]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    logs = out / "logs"
+    assert p.returncode == 0, f"exit {p.returncode}\n{p.stderr}\n" + "\n".join(
+        f"--- {f.name}\n{f.read_text()[-1500:]}" for f in sorted(logs.glob("*.log")))
+    obs = json.loads((out / "summary.json").read_text())["observed"]
+    # The monitor reads reliably: it sees every bad sample once; ticks 200 and 300 lack body
+    # 2's state (refused), ticks 400-429 body 3's.
+    assert obs["refused_not_finite"] == 1 and obs["refused_stale"] == 1, obs
+    assert obs["missing_ticks"] == 2 + 30 and obs["complete"], obs
+    refused = {i: _stats(logs / f"agent_{i}.log")["extra"]["source_refused"] for i in (1, 2, 3, 4)}
+    stalled = {i: _stats(logs / f"agent_{i}.log")["extra"]["stalled_ticks"] for i in (1, 2, 3, 4)}
+    print(f"source_refused per agent {refused}; stalled (braked) ticks per agent {stalled}")
+    # Best-effort readers may lose a sample, never invent one: at most 2 each, 4 of 8 at least.
+    assert all(r <= 2 for r in refused.values()) and sum(refused.values()) >= 4, refused
+    # Bodies 1, 2, 4 brake once body 3's state is more than 5 ticks old (ticks 405-429);
+    # agent 3, whose own state stops, answers nothing and the plant holds its body on the
+    # fail-safe wrench after 5 ticks.
+    assert all(15 <= stalled[i] <= 30 for i in (1, 2, 4)), stalled
+    assert stalled[3] == 0, stalled
+    plant = (logs / "mujoco_plant.log").read_text()
+    assert "tick 405: agent_3: no wrench younger than 5 ticks (newest: tick 399)" in plant, plant[-2000:]
+    assert "agent_3's wrench is back" in plant, plant[-2000:]
+    for i in (1, 2, 4):
+        log = (logs / f"agent_{i}.log").read_text()
+        assert "no recent state of /agent_3: braking" in log, log[-2000:]
+        assert "every body's state is recent again" in log, log[-2000:]

@@ -50,6 +50,7 @@ impl Protocol {
         mode: ClockMode,
         timeouts: Timeouts,
         max_terms_age: u64,
+        max_state_age: u64,
         a: &Agent,
         now: Instant,
     ) -> Protocol {
@@ -58,6 +59,7 @@ impl Protocol {
             ClockMode::Realtime => Protocol::Realtime(realtime::Realtime::new(
                 timeouts,
                 max_terms_age,
+                max_state_age,
                 Duration::from_nanos(a.clock.period_ns),
                 a.ids.len(),
                 now,

@@ -5,6 +5,14 @@
 //! than `max_terms_age` ticks. When the whole pipeline fits in the period this gives the
 //! lockstep numbers; when a message is late the agent still answers on time. Another agent's
 //! terms that stop coming are left out (logged once); the world decides whether it is lost.
+//!
+//! With a per-body source the bodies' samples come one by one, and their stamps need not fall
+//! on the same tick (motion capture, several plants). A tick k starts when every body's state
+//! of k is in, or a quarter period after my own state of k came: then with each body's newest
+//! state, if none is more than `max_state_age` ticks older than mine. If one is (that body
+//! stopped publishing, or its samples are refused), I brake instead: the fail-safe wrench
+//! from my own state, no terms, counted, until it is fresh again. Nothing is computed from a
+//! position that old.
 
 use super::{Abort, Action, Outbox, Timeouts};
 use crate::agent::Agent;
@@ -15,6 +23,14 @@ use log::info;
 use ros_shell::GuidPrefix;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
+
+/// What my newest state asks for.
+enum Next {
+    /// Start the tick from these states (every body's newest, in `s.agents` order).
+    Start(Vec<StateMsg>),
+    /// Brake: these bodies' states are too old.
+    Brake(Vec<usize>),
+}
 
 /// A tick whose terms were sent and whose u is still owed.
 struct Pending {
@@ -32,8 +48,11 @@ pub struct Realtime {
     timeouts: Timeouts,
     max_terms_age: u64,
     period: Duration,
-    /// The newest state of each agent.
+    /// The newest state of each agent, and when it came.
     latest: Vec<Option<StateMsg>>,
+    latest_at: Vec<Instant>,
+    /// Ticks another body's state may lag mine before I brake.
+    max_state_age: u64,
     last_state: Instant,
     /// The newest terms of each other agent from its controller, and when they came.
     other_terms: HashMap<AgentId, (GradientTerms, Instant)>,
@@ -58,6 +77,7 @@ impl Realtime {
     pub fn new(
         timeouts: Timeouts,
         max_terms_age: u64,
+        max_state_age: u64,
         period: Duration,
         n: usize,
         now: Instant,
@@ -67,6 +87,8 @@ impl Realtime {
             max_terms_age,
             period,
             latest: vec![None; n],
+            latest_at: vec![now; n],
+            max_state_age,
             last_state: now,
             other_terms: HashMap::new(),
             created: now,
@@ -99,6 +121,9 @@ impl Realtime {
             self.asked_again = Some(st.tick);
         }
         if self.latest[i].as_ref().is_none_or(|o| st.tick >= o.tick) {
+            if self.latest[i].as_ref().is_none_or(|o| st.tick > o.tick) {
+                self.latest_at[i] = now;
+            }
             self.latest[i] = Some(st);
             self.last_state = now;
         }
@@ -142,8 +167,10 @@ impl Realtime {
                 out.act(Action::UAgain { tick: t })?;
             }
         }
-        if let Some(st) = self.complete() {
-            self.start(a, st, now, out)?;
+        match self.next_tick(a.idx, now) {
+            Some(Next::Start(st)) => self.start(a, st, now, out)?,
+            Some(Next::Brake(stale)) => self.brake(a, &stale, out)?,
+            None => {}
         }
         if let Some(p) = self.pending.take() {
             let all_in = p.senders.iter().all(|id| {
@@ -183,21 +210,71 @@ impl Realtime {
                 a.note_overdue(id, overdue, "realtime");
             }
         }
-        Ok(match &self.pending {
+        let mut wake = match &self.pending {
             Some(p) => p.deadline,
             None => now + self.period.max(Duration::from_millis(1)),
-        })
+        };
+        if self.waiting_for_others(a.idx) {
+            // my state of a new tick is in, the others' not yet: look again when the quarter
+            // period is up, whether or not anything else comes
+            wake = wake.min(self.latest_at[a.idx] + self.period / 4);
+        }
+        Ok(wake)
     }
 
-    /// The states of one tick newer than the last one started, when every agent's is in.
-    fn complete(&self) -> Option<Vec<StateMsg>> {
-        if self.latest.iter().any(Option::is_none) {
+    /// What to do with my newest state, if it is of a tick newer than the last one started:
+    /// start it when every body's state of that tick is in, or a quarter period after mine
+    /// came with each body's newest if none is too old; brake if one is.
+    fn next_tick(&self, me: usize, now: Instant) -> Option<Next> {
+        let k = self.latest[me].as_ref()?.tick;
+        if self.terms_tick.is_some_and(|t| k <= t) {
             return None;
         }
-        let st: Vec<StateMsg> = self.latest.iter().flatten().cloned().collect();
-        let k = st[0].tick;
-        let one_tick = st.iter().all(|m| m.tick == k);
-        (one_tick && self.terms_tick.is_none_or(|t| k > t)).then_some(st)
+        let all_of_k = self
+            .latest
+            .iter()
+            .all(|m| m.as_ref().is_some_and(|m| m.tick == k));
+        if !all_of_k && now.saturating_duration_since(self.latest_at[me]) < self.period / 4 {
+            return None; // the others' states of k may still be on their way
+        }
+        let stale: Vec<usize> = (0..self.latest.len())
+            .filter(|&j| {
+                self.latest[j]
+                    .as_ref()
+                    .is_none_or(|m| m.tick + self.max_state_age < k)
+            })
+            .collect();
+        if !stale.is_empty() {
+            return Some(Next::Brake(stale));
+        }
+        Some(Next::Start(self.latest.iter().flatten().cloned().collect()))
+    }
+
+    /// Whether my newest state is of a tick not started yet.
+    fn waiting_for_others(&self, me: usize) -> bool {
+        self.latest[me]
+            .as_ref()
+            .is_some_and(|m| self.terms_tick.is_none_or(|t| m.tick > t))
+    }
+
+    /// My newest tick with the fail-safe wrench, because the bodies `stale` are too old.
+    fn brake(
+        &mut self,
+        a: &mut Agent,
+        stale: &[usize],
+        out: &mut impl Outbox,
+    ) -> Result<(), Abort> {
+        let Some(own) = self.latest[a.idx].clone() else {
+            return Ok(());
+        };
+        self.terms_tick = Some(own.tick);
+        self.running = true;
+        if let Some(old) = self.pending.take() {
+            self.late_u += 1;
+            self.answer(a, old, out)?;
+        }
+        let u = a.brake(own.tick, &own, stale);
+        out.act(Action::U { tick: own.tick, u })
     }
 
     /// Tick k's terms, computed and sent; a tick still owed is answered first.
@@ -219,6 +296,7 @@ impl Realtime {
         if !a.may_answer(&st[a.idx], self.timeouts.tick, now)? {
             return Ok(());
         }
+        a.unstalled(k);
         let started = a.start(k, &st);
         out.act(Action::Terms {
             tick: k,
@@ -288,7 +366,95 @@ mod tests {
     const PERIOD: Duration = Duration::from_millis(10);
 
     fn fresh(now: Instant) -> (Agent, Realtime) {
-        (agent(0), Realtime::new(T, 5, PERIOD, 3, now))
+        (agent(0), Realtime::new(T, 5, 5, PERIOD, 3, now))
+    }
+
+    /// Body j's state of tick k alone (a per-body source).
+    fn body(j: usize, k: u64) -> StateMsg {
+        states(k).states[j].clone()
+    }
+
+    #[test]
+    fn unsynchronised_bodies_start_a_quarter_period_after_my_state_with_the_newest_of_each() {
+        let t0 = Instant::now();
+        let (mut a, mut p) = fresh(t0);
+        let mut out = Vec::new();
+        p.on_body(1, body(1, 3), t0);
+        p.on_body(2, body(2, 4), t0);
+        p.on_body(0, body(0, 4), t0);
+        let wake = p.advance(&mut a, t0, &mut out).unwrap();
+        assert!(
+            out.is_empty(),
+            "body 1's state of tick 4 may still come: {out:?}"
+        );
+        assert_eq!(
+            wake,
+            t0 + PERIOD / 4,
+            "it looks again when the quarter period is up"
+        );
+        p.advance(&mut a, t0 + PERIOD / 4, &mut out).unwrap();
+        assert!(
+            matches!(out[..], [Action::Terms { tick: 4, .. }]),
+            "{out:?}"
+        );
+        assert_eq!(a.stalled_ticks, 0);
+        // in step: at once
+        out.clear();
+        for j in 0..3 {
+            p.on_body(j, body(j, 5), t0 + PERIOD);
+        }
+        p.advance(&mut a, t0 + PERIOD, &mut out).unwrap();
+        assert!(
+            out.iter()
+                .any(|x| matches!(x, Action::Terms { tick: 5, .. })),
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn a_body_that_stops_publishing_makes_me_brake_until_it_is_back() {
+        let t0 = Instant::now();
+        let (mut a, mut p) = fresh(t0);
+        let mut out = Vec::new();
+        for j in 0..3 {
+            p.on_body(j, body(j, 0), t0);
+        }
+        p.advance(&mut a, t0, &mut out).unwrap();
+        // body 2 goes silent; mine and body 1 go on to tick 6 (6 > 0 + max_state_age 5)
+        let t1 = t0 + 6 * PERIOD;
+        p.on_body(0, body(0, 6), t1);
+        p.on_body(1, body(1, 6), t1);
+        out.clear();
+        p.advance(&mut a, t1 + PERIOD / 4, &mut out).unwrap();
+        let us: Vec<_> = out
+            .iter()
+            .filter_map(|x| match x {
+                Action::U { tick: 6, u } => Some(*u),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(us.len(), 1, "{out:?}");
+        assert!(
+            !out.iter()
+                .any(|x| matches!(x, Action::Terms { tick: 6, .. })),
+            "no terms from a stale position"
+        );
+        let own = formation_core::AgentState::at_rest(a.s.agents[0].p0, a.s.agents[0].q0);
+        assert_eq!(us[0], formation_core::control::fail_safe(&a.s, a.me, &own));
+        assert_eq!(a.stalled_ticks, 1);
+        // within max_state_age it computes again
+        let t2 = t1 + PERIOD;
+        for j in 0..3 {
+            p.on_body(j, body(j, 7), t2);
+        }
+        out.clear();
+        p.advance(&mut a, t2, &mut out).unwrap();
+        assert!(
+            out.iter()
+                .any(|x| matches!(x, Action::Terms { tick: 7, .. })),
+            "{out:?}"
+        );
+        assert_eq!(a.stalled_ticks, 1);
     }
 
     #[test]
