@@ -17,7 +17,9 @@ per-robot topics.
   damping, `-k v + m g e3` (the body brakes and hovers), counted per agent.
 * Publishes, at every control tick k (t = k * control_period), `/agent_<i>/odom`
   (nav_msgs/Odometry: frame `world` (ENU, REP 103), child frame `agent_<i>`, twist in the child
-  frame as REP 105 defines it) and `/clock` (rosgraph_msgs/Clock, the simulated time).
+  frame as REP 105 defines it), `/agent_<i>/pose` (geometry_msgs/PoseStamped, the same pose
+  alone, as a motion-capture system gives it) and `/clock` (rosgraph_msgs/Clock, the simulated
+  time).
 * Realtime: tick k+1 is published at wall time start + (k+1) * period. Until every agent has
   sent a first wrench, tick 0 is published again every period (the agents start on it).
 * Ends after the run's last tick (t_final), with a summary line on stderr.
@@ -282,6 +284,8 @@ def parse_args(argv):
                          "(default 5, as world_node)")
     ap.add_argument("--odom-readers", type=int, default=1,
                     help="wait until every /agent_<i>/odom has this many readers (default 1)")
+    ap.add_argument("--pose-readers", type=int, default=0,
+                    help="wait until every /agent_<i>/pose has this many readers (default 0)")
     ap.add_argument("--startup-timeout", type=float, default=60.0,
                     help="seconds to wait for the readers and for every agent's first wrench")
     # Testing only: bad odometry on purpose, to show what the agents and the monitor do.
@@ -347,7 +351,7 @@ def main(argv=None):
 def run(plant, s, args):
     import rclpy
     from builtin_interfaces.msg import Time
-    from geometry_msgs.msg import WrenchStamped
+    from geometry_msgs.msg import PoseStamped, WrenchStamped
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -358,6 +362,7 @@ def run(plant, s, args):
     ids = [a["id"] for a in s["agents"]]
     # Rclpy's default profile (reliable, volatile, keep-last 10), as world_node's odometry.
     odom_pubs = [node.create_publisher(Odometry, f"/agent_{i}/odom", 10) for i in ids]
+    pose_pubs = [node.create_publisher(PoseStamped, f"/agent_{i}/pose", 10) for i in ids]
     clock_pub = node.create_publisher(Clock, "/clock", 10)
     # Best effort: only the newest wrench counts; matches the agents' reliable writers.
     newest = QoSProfile(depth=16, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -429,14 +434,16 @@ def run(plant, s, args):
             tw.linear.x, tw.linear.y, tw.linear.z = (float(x) for x in v)
             tw.angular.x, tw.angular.y, tw.angular.z = (float(x) for x in w)
             odom_pubs[n].publish(m)
+            pose_pubs[n].publish(PoseStamped(header=m.header, pose=pose))
 
     ticks = round(s["t_final"] / s["period"])
     t_start = time.monotonic()
-    # Start-up: the readers of every odometry topic, then every agent's first wrench.
+    # Start-up: the readers of every odometry and pose topic, then every agent's first wrench.
+    wanted = [(f"/agent_{i}/{leaf}", n) for i in ids
+              for leaf, n in (("odom", args.odom_readers), ("pose", args.pose_readers))]
     while not STOP:
-        lacking = [f"/agent_{i}/odom ({node.count_subscribers(f'/agent_{i}/odom')} of "
-                   f"{args.odom_readers} readers)"
-                   for i in ids if node.count_subscribers(f"/agent_{i}/odom") < args.odom_readers]
+        lacking = [f"{topic} ({node.count_subscribers(topic)} of {n} readers)"
+                   for topic, n in wanted if node.count_subscribers(topic) < n]
         if not lacking:
             break
         if time.monotonic() - t_start > args.startup_timeout:

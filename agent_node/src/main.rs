@@ -19,7 +19,7 @@ use formation_core::AgentId;
 use formation_msgs::formation_msgs::{
     AgentStates, GradientTerm as TermMsg, GradientTerms, NodeStatus, SafetyReport,
 };
-use formation_msgs::geometry_msgs::WrenchStamped;
+use formation_msgs::geometry_msgs::{PoseStamped, WrenchStamped};
 use formation_msgs::nav_msgs::Odometry;
 use log::{debug, error, info, warn};
 use protocol::{Abort, Action, Outbox, Protocol};
@@ -60,9 +60,10 @@ struct Args {
     /// from it, until it is fresh again.
     #[arg(long, default_value_t = 5)]
     max_state_age: u64,
-    /// Where the bodies' states come from: `world` (`/world/states`) or `odometry`
-    /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, realtime only; docs/distributed.md,
-    /// "State sources").
+    /// Where the bodies' states come from: `world` (`/world/states`), `odometry`
+    /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`) or `pose` (`geometry_msgs/PoseStamped`
+    /// per body on `/agent_<j>/pose`, velocities estimated); the last two realtime only
+    /// (docs/distributed.md, "State sources").
     #[arg(long, value_enum, default_value = "world")]
     state_source: StateSource,
     /// Testing only: corrupt one outgoing message, `KIND@TICK` with KIND one of nan-u, inf-u,
@@ -155,6 +156,7 @@ struct Wire {
     /// `--state-source`, and with a per-body source its subscriptions and observers.
     source: StateSource,
     odom_subs: Vec<Sub<Odometry>>,
+    pose_subs: Vec<Sub<PoseStamped>>,
     bodies: Option<source::Bodies>,
     /// `/agent_<me>/incoming_terms`: the terms addressed to me, one message per sender.
     incoming: Sub<GradientTerms>,
@@ -203,7 +205,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
         )));
     }
     let mut wire = Wire::new(sh, &s, clock, args.node.clock, idx)?;
-    wire.use_source(args.state_source)?;
+    wire.use_source(args.state_source, &s)?;
     wire.faults = args.inject_fault.clone();
     let mut a = Agent::new(
         s,
@@ -325,6 +327,7 @@ impl Wire {
             states_sub,
             source: StateSource::World,
             odom_subs: Vec::new(),
+            pose_subs: Vec::new(),
             bodies: None,
             incoming,
             world_status,
@@ -340,18 +343,41 @@ impl Wire {
     }
 
     /// With a per-body source: its subscriptions and observers.
-    fn use_source(&mut self, source: StateSource) -> anyhow::Result<()> {
+    fn use_source(
+        &mut self,
+        source: StateSource,
+        s: &formation_core::Scenario,
+    ) -> anyhow::Result<()> {
         self.source = source;
         let Some(leaf) = source.leaf() else {
             return Ok(());
         };
         for &id in &self.ids.clone() {
             let t = agent_topic(id, leaf);
-            self.odom_subs
-                .push(self.sh.subscription(&t, qos::best_effort())?);
+            match source {
+                StateSource::Pose => self
+                    .pose_subs
+                    .push(self.sh.subscription(&t, qos::best_effort())?),
+                _ => self
+                    .odom_subs
+                    .push(self.sh.subscription(&t, qos::best_effort())?),
+            }
         }
-        // Odometry carries the twist: the observers estimate nothing.
-        self.bodies = Some(source::Bodies::new(&self.ids, self.clock, 0.0));
+        self.bodies = Some(match source {
+            // A pose alone: my own body's velocity from my model, the others' by differences.
+            StateSource::Pose => {
+                let me = s.index_of(self.me).unwrap_or(0);
+                let model = formation_core::observe::Predictor::new(
+                    &s.agents[me],
+                    s.gravity,
+                    s.physics_step,
+                    source::OWN_MODEL_GAIN,
+                );
+                source::Bodies::new(&self.ids, self.clock, source::OTHERS_TAU, Some((me, model)))
+            }
+            // Odometry carries the twist: the observers estimate nothing.
+            _ => source::Bodies::new(&self.ids, self.clock, 0.0, None),
+        });
         Ok(())
     }
 
@@ -363,6 +389,13 @@ impl Wire {
         for (j, sub) in self.odom_subs.iter().enumerate() {
             for m in sub.take_all()? {
                 if let Some(st) = bodies.observe(j, &cv::sample_of_odometry(&m)) {
+                    p.on_body(j, st, Instant::now());
+                }
+            }
+        }
+        for (j, sub) in self.pose_subs.iter().enumerate() {
+            for m in sub.take_all()? {
+                if let Some(st) = bodies.observe(j, &cv::sample_of_pose_stamped(&m)) {
                     p.on_body(j, st, Instant::now());
                 }
             }
@@ -548,6 +581,9 @@ impl Wire {
         }
         let m = cv::wrench_msg(&self.clock, k, &u);
         self.wrench_pub.publish(m.clone())?;
+        if let Some(b) = self.bodies.as_mut() {
+            b.hold(&u); // what my own body gets from now on (a pose source's model)
+        }
         self.last_u = Some(m);
         Ok(())
     }

@@ -5,11 +5,14 @@
 //! * `odometry`: one `nav_msgs/Odometry` per body, `/agent_<j>/odom` (remappable with
 //!   `--ros-args -r`), from any plant: `world_node`, another simulator, a motion-capture driver
 //!   that gives a twist.
-//!
-//! A pose alone (`geometry_msgs/PoseStamped`) is not offered yet: with the velocities from
-//! filtered finite differences ([`formation_core::observe::Differentiator`]) the paper
-//! scenario left the workspace after 19 s (measured); the lag of the estimate destabilises the
-//! deadbeat-capped damping. It needs an estimator that uses the agent's own wrench.
+//! * `pose`: one `geometry_msgs/PoseStamped` per body, `/agent_<j>/pose` (motion capture,
+//!   `vrpn_mocap`): the velocities are estimated. The agent's own body by its model
+//!   ([`formation_core::observe::Predictor`]: its mass and inertia, the wrench it commanded,
+//!   corrected by the pose); the others by filtered finite differences
+//!   ([`formation_core::observe::Differentiator`], time constant [`OTHERS_TAU`]), which only
+//!   the safety layer's prediction of a neighbour uses. Finite differences for the own body
+//!   too made the paper scenario leave the workspace after 19 s (measured): their lag
+//!   destabilises the damping.
 //!
 //! The per-body source runs realtime only: a sample's stamp gives its tick
 //! (`round(stamp / control period)`), and the realtime protocol starts a tick once it holds a
@@ -17,7 +20,7 @@
 //! [`formation_core::observe::Observer`] first: stale stamps, non-finite numbers and
 //! non-unit quaternions are refused and counted, never turned into a state.
 
-use formation_core::observe::{Observer, Refusal, Refusals, Sample};
+use formation_core::observe::{Observer, Predictor, Refusal, Refusals, Sample};
 use formation_core::AgentId;
 use formation_msgs::builtin_interfaces::Time;
 use formation_msgs::formation_msgs::AgentState as StateMsg;
@@ -30,7 +33,16 @@ pub enum StateSource {
     World,
     /// `nav_msgs/Odometry` per body on `/agent_<j>/odom`.
     Odometry,
+    /// `geometry_msgs/PoseStamped` per body on `/agent_<j>/pose` (velocities estimated).
+    Pose,
 }
+
+/// Time constant [s] of the finite-difference velocity of the other bodies (pose source).
+pub const OTHERS_TAU: f64 = 0.02;
+
+/// Correction gain of the own body's model-based velocity (pose source): with the model
+/// exact it changes nothing; it takes up what the model misses in a few samples.
+pub const OWN_MODEL_GAIN: f64 = 0.3;
 
 impl StateSource {
     /// The topic leaf of body j's samples, for a per-body source.
@@ -38,12 +50,15 @@ impl StateSource {
         match self {
             StateSource::World => None,
             StateSource::Odometry => Some(ros_shell::names::ODOM),
+            StateSource::Pose => Some(ros_shell::names::POSE),
         }
     }
 }
 
 /// One observer per body, turning samples into the state messages the protocol takes.
 pub struct Bodies {
+    /// The agent's own body, if its observer has a model.
+    me: Option<usize>,
     ids: Vec<AgentId>,
     clock: TickClock,
     observers: Vec<Observer>,
@@ -56,12 +71,25 @@ pub struct Bodies {
 
 impl Bodies {
     /// Observers for the bodies `ids` (in scenario order); `tau` is the time constant [s] of
-    /// the velocity estimate for samples without a twist.
-    pub fn new(ids: &[AgentId], clock: TickClock, tau: f64) -> Bodies {
+    /// the velocity estimate for samples without a twist, and `own` the index and model of
+    /// the agent's own body, whose velocity (without a twist) comes from the model instead.
+    pub fn new(
+        ids: &[AgentId],
+        clock: TickClock,
+        tau: f64,
+        own: Option<(usize, Predictor)>,
+    ) -> Bodies {
+        let mut observers: Vec<Observer> = ids.iter().map(|_| Observer::new(tau)).collect();
+        let mut me = None;
+        if let Some((i, model)) = own {
+            observers[i] = Observer::with_model(model);
+            me = Some(i);
+        }
         Bodies {
+            me,
             ids: ids.to_vec(),
             clock,
-            observers: ids.iter().map(|_| Observer::new(tau)).collect(),
+            observers,
             refused: Refusals::default(),
             before_start: 0,
             last: vec![None; ids.len()],
@@ -100,6 +128,13 @@ impl Bodies {
         }
     }
 
+    /// The wrench the agent just commanded: its own body's model holds it.
+    pub fn hold(&mut self, u: &nalgebra::Vector6<f64>) {
+        if let Some(i) = self.me {
+            self.observers[i].hold(u);
+        }
+    }
+
     /// Samples refused, every reason.
     pub fn refused_total(&self) -> u64 {
         self.refused.total() + self.before_start
@@ -119,7 +154,7 @@ mod tests {
     use nalgebra::Vector3;
 
     fn bodies() -> Bodies {
-        Bodies::new(&[1, 2], TickClock::new(0.01).unwrap(), 0.0)
+        Bodies::new(&[1, 2], TickClock::new(0.01).unwrap(), 0.0, None)
     }
 
     #[test]

@@ -85,11 +85,12 @@ pub struct LaunchArgs {
     /// `paper` (Theorem 1 exactly as printed). The nodes then run on OUT/scenario.input.yaml.
     #[arg(long, value_parser = crate::generate::parse_law)]
     pub law: Option<formation_core::scenario::Law>,
-    /// Where the agents take the bodies' states from: `world` (`/world/states`) or `odometry`
-    /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, which needs `--clock realtime`;
-    /// docs/distributed.md, "State sources"). Default: world with the world plant, odometry
-    /// with MuJoCo (the only source it has).
-    #[arg(long, value_parser = ["world", "odometry"])]
+    /// Where the agents take the bodies' states from: `world` (`/world/states`), `odometry`
+    /// (`nav_msgs/Odometry` per body on `/agent_<j>/odom`, which needs `--clock realtime`) or
+    /// `pose` (`geometry_msgs/PoseStamped` per body on `/agent_<j>/pose`, velocities estimated;
+    /// `--plant mujoco` only); docs/distributed.md, "State sources". Default: world with the
+    /// world plant, odometry with MuJoCo.
+    #[arg(long, value_parser = ["world", "odometry", "pose"])]
     pub state_source: Option<String>,
     /// Which process integrates the bodies: `world` (world_node) or `mujoco` (MuJoCo, an rclpy
     /// node; realtime, agents on odometry, judged by monitor_node into OUT; docs/plants.md).
@@ -382,12 +383,15 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
         if clock != ClockMode::Realtime {
             bail!("--plant mujoco runs realtime only (MuJoCo steps on the wall clock): drop --clock lockstep");
         }
-        if source != "odometry" {
-            bail!("--plant mujoco publishes odometry only: drop --state-source {source}");
+        if source == "world" {
+            bail!("--plant mujoco publishes odometry and poses, not /world/states: drop --state-source world");
         }
         if args.record.is_some() {
             bail!("--record is written by world_node: it is not available with --plant mujoco");
         }
+    }
+    if source == "pose" && !mujoco {
+        bail!("--state-source pose: world_node publishes no /agent_<j>/pose; use it with --plant mujoco (or --state-source odometry)");
     }
     let monitor = args.monitor || mujoco;
     let world_bin = bin_dir.join("world_node");
@@ -493,7 +497,12 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 "/mujoco_plant",
                 &p.python,
                 &[
-                    p.args(&resolved, domain, n + 1, args.startup_timeout),
+                    // the monitor reads odometry; the agents read their source
+                    if source == "pose" {
+                        p.args(&resolved, domain, 1, n, args.startup_timeout)
+                    } else {
+                        p.args(&resolved, domain, n + 1, 0, args.startup_timeout)
+                    },
                     args.plant_arg.clone(),
                 ]
                 .concat(),
@@ -659,8 +668,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
             }
         }
         if let Some(st) = world_status {
-            if !st.success() && !failures.iter().any(|f| f.starts_with("/world ")) {
-                failures.insert(0, format!("/world {}", describe(&st)));
+            let name = format!("{} ", procs[0].name);
+            if !st.success() && !failures.iter().any(|f| f.starts_with(&name)) {
+                failures.insert(0, format!("{name}{}", describe(&st)));
             }
             ending.get_or_insert_with(Instant::now);
         }

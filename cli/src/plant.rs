@@ -75,12 +75,14 @@ impl MujocoPlant {
         Ok(())
     }
 
-    /// The plant's command line (after the interpreter).
+    /// The plant's command line (after the interpreter): it starts once every odometry topic
+    /// has `odom_readers` readers and every pose topic `pose_readers`.
     pub fn args(
         &self,
         resolved: &Path,
         domain: u16,
         odom_readers: usize,
+        pose_readers: usize,
         startup_timeout: f64,
     ) -> Vec<String> {
         vec![
@@ -91,6 +93,8 @@ impl MujocoPlant {
             domain.to_string(),
             "--odom-readers".into(),
             odom_readers.to_string(),
+            "--pose-readers".into(),
+            pose_readers.to_string(),
             "--startup-timeout".into(),
             startup_timeout.to_string(),
         ]

@@ -9,12 +9,17 @@
 //! jump, and the linear and angular velocities in the world frame.
 //!
 //! Without a twist (`geometry_msgs/PoseStamped`), [`Differentiator`] estimates the velocities by
-//! finite differences of consecutive poses, smoothed by a first-order low-pass filter.
+//! finite differences of consecutive poses, smoothed by a first-order low-pass filter. Its lag
+//! is too much for a body's own damping (measured: the paper scenario left the workspace), so
+//! for its own body an agent uses a [`Predictor`]: the rigid-body model it knows (its mass,
+//! inertia and the wrench it commanded), corrected by the measured pose.
 //!
 //! [`Observer`] checks every sample first: a stamp that does not advance, a non-finite number or
 //! a quaternion far from unit length is refused and counted, never turned into a state.
 
+use crate::dynamics::rk4_step;
 use crate::geometry;
+use crate::scenario::AgentParams;
 use crate::state::AgentState;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
 use std::f64::consts::TAU;
@@ -153,13 +158,87 @@ impl Differentiator {
     }
 }
 
+/// A body's velocity from its own model, for a pose without a twist: between two samples the
+/// state is predicted with the plant's rigid-body model ([`crate::dynamics`], RK4 at `step`)
+/// under the wrench the agent commanded (held, as the plant holds it), and the prediction is
+/// corrected by the measured pose, `v = v_pred + gain (x_meas - x_pred) / dt` (angles through
+/// `J_q`). With the model exact and the wrench applied as sent the prediction error is zero and
+/// the velocity is exact; what the model misses (a wrench applied late, a disturbance, another
+/// integrator) the correction takes up at rate `gain` per sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predictor {
+    params: AgentParams,
+    gravity: f64,
+    step: f64,
+    gain: f64,
+    /// The last estimate and its time; the body starts at rest (Problem 1).
+    est: Option<(f64, AgentState)>,
+    /// The wrench held since the last sample.
+    u: Vector6<f64>,
+}
+
+impl Predictor {
+    /// The model of a body `params` under `gravity`, integrated at `step` [s], with correction
+    /// `gain` in (0, 1].
+    pub fn new(params: &AgentParams, gravity: f64, step: f64, gain: f64) -> Predictor {
+        Predictor {
+            params: params.clone(),
+            gravity,
+            step: step.max(1e-6),
+            gain: gain.clamp(1e-3, 1.0),
+            est: None,
+            u: Vector6::zeros(),
+        }
+    }
+
+    /// The wrench the body gets from now on (what the agent just commanded).
+    pub fn hold(&mut self, u: &Vector6<f64>) {
+        if u.iter().all(|x| x.is_finite()) {
+            self.u = *u;
+        }
+    }
+
+    /// The velocity estimate after the measured configuration `x` (unwrapped angles) at `t`.
+    pub fn update(&mut self, t: f64, x: &Vector6<f64>) -> Vector6<f64> {
+        let Some((t0, s0)) = self.est else {
+            self.est = Some((
+                t,
+                AgentState {
+                    x: *x,
+                    v: Vector6::zeros(),
+                },
+            ));
+            return Vector6::zeros();
+        };
+        let dt = t - t0;
+        let n = (dt / self.step).round().max(1.0) as usize;
+        let h = dt / n as f64;
+        let mut s = AgentState { x: s0.x, v: s0.v };
+        for _ in 0..n {
+            s = rk4_step(&self.params, self.gravity, &s, &self.u, h);
+        }
+        let dx = (x - s.x) / dt;
+        let lin = Vector3::new(dx[0], dx[1], dx[2]);
+        let rates = Vector3::new(dx[3], dx[4], dx[5]);
+        let ang = geometry::j_q(&x.fixed_rows::<3>(3).into_owned()) * rates;
+        let mut v = s.v;
+        v += self.gain * Vector6::new(lin[0], lin[1], lin[2], ang[0], ang[1], ang[2]);
+        if !v.iter().all(|c| c.is_finite()) {
+            v = Vector6::zeros(); // the model broke down (a singular J_q): start again from rest
+        }
+        self.est = Some((t, AgentState { x: *x, v }));
+        v
+    }
+}
+
 /// One body's observer: checks each sample, keeps the Euler angles continuous, and takes the
-/// velocities from the twist or, without one, from a [`Differentiator`].
+/// velocities from the twist or, without one, from a [`Differentiator`] or a [`Predictor`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observer {
     last_t: Option<f64>,
     last: Option<AgentState>,
     diff: Differentiator,
+    model: Option<Box<Predictor>>,
 }
 
 impl Observer {
@@ -170,6 +249,22 @@ impl Observer {
             last_t: None,
             last: None,
             diff: Differentiator::new(tau),
+            model: None,
+        }
+    }
+
+    /// An observer of the agent's own body: without a twist its velocities come from `model`.
+    pub fn with_model(model: Predictor) -> Observer {
+        Observer {
+            model: Some(Box::new(model)),
+            ..Observer::new(0.0)
+        }
+    }
+
+    /// The wrench the body gets from now on, for the model (no effect without one).
+    pub fn hold(&mut self, u: &Vector6<f64>) {
+        if let Some(m) = self.model.as_mut() {
+            m.hold(u);
         }
     }
 
@@ -193,18 +288,15 @@ impl Observer {
         }
         let r = rotation_of(&s.orientation);
         let q = unwrapped_euler(&r, self.last.as_ref().map(|a| a.angles()).as_ref());
-        let v = match &s.twist {
-            Some(tw) => {
-                self.diff.update(s.t, &s.position, &r);
-                world_velocity(&r, tw)
-            }
-            None => self.diff.update(s.t, &s.position, &r),
-        };
         let p = s.position;
-        let state = AgentState {
-            x: Vector6::new(p[0], p[1], p[2], q[0], q[1], q[2]),
-            v,
+        let x = Vector6::new(p[0], p[1], p[2], q[0], q[1], q[2]);
+        let diff = self.diff.update(s.t, &s.position, &r);
+        let v = match (&s.twist, self.model.as_mut()) {
+            (Some(tw), _) => world_velocity(&r, tw),
+            (None, Some(m)) => m.update(s.t, &x),
+            (None, None) => diff,
         };
+        let state = AgentState { x, v };
         self.last_t = Some(s.t);
         self.last = Some(state);
         Ok(state)
@@ -352,5 +444,62 @@ mod tests {
         noisy.orientation = noisy.orientation.map(|x| x * (1.0 + 1e-6));
         let got = o.observe(&noisy).unwrap();
         assert!((got.x - st.x).amax() < 1e-9);
+    }
+
+    /// A body integrated as world_node integrates it (RK4 at the physics step, the wrench held
+    /// over each control period), seen through its pose alone every period; returns the true
+    /// and the estimated velocities at every sample.
+    fn pose_only_run(model_mass_factor: f64) -> Vec<(Vector6<f64>, Vector6<f64>)> {
+        let s = crate::generate::lattice(2, 1);
+        let params = s.agents[0].clone();
+        let mut model = params.clone();
+        model.mass *= model_mass_factor;
+        let (period, h) = (s.control_period, s.physics_step);
+        let mut o = Observer::with_model(Predictor::new(&model, s.gravity, h, 0.3));
+        let mut truth = AgentState::at_rest(params.p0, Vector3::new(0.3, -0.2, 1.0));
+        let mut out = Vec::new();
+        for k in 0..300 {
+            let t = k as f64 * period;
+            let est = o.observe(&sample_of(t, &truth, false)).unwrap();
+            out.push((truth.v, est.v));
+            // a wrench that changes every tick, as a controller's does
+            let c = (k as f64 * 0.05).sin();
+            let u = Vector6::new(
+                30.0 * c,
+                -20.0,
+                params.mass * s.gravity + 40.0 * c,
+                2.0 * c,
+                1.0,
+                -3.0 * c,
+            );
+            o.hold(&u);
+            for _ in 0..s.substeps() {
+                truth = rk4_step(&params, s.gravity, &truth, &u, h);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn with_the_model_exact_the_predictor_gives_the_true_velocity_from_poses_alone() {
+        for (truth, est) in pose_only_run(1.0) {
+            assert!((truth - est).amax() < 1e-6, "{est} vs {truth}");
+        }
+    }
+
+    #[test]
+    fn a_wrong_mass_is_taken_up_by_the_correction() {
+        // 20 % off: the prediction drifts each period, the pose correction holds it bounded
+        let run = pose_only_run(1.2);
+        let worst = run[100..]
+            .iter()
+            .map(|(t, e)| (t - e).fixed_rows::<3>(0).amax())
+            .fold(0.0, f64::max);
+        let speed = run.iter().map(|(t, _)| t.amax()).fold(0.0, f64::max);
+        assert!(speed > 0.5, "the test body moves ({speed} m/s)");
+        assert!(
+            worst < 0.05 * speed,
+            "worst error {worst} at speeds up to {speed}"
+        );
     }
 }

@@ -26,6 +26,8 @@ pub const TF: &str = "/tf";
 pub const DIAGNOSTICS: &str = "/diagnostics";
 pub const STATE: &str = "state";
 pub const ODOM: &str = "odom";
+/// `geometry_msgs/PoseStamped` of a body (a pose alone, as motion capture gives it).
+pub const POSE: &str = "pose";
 pub const WRENCH: &str = "wrench";
 pub const GRADIENT_TERMS: &str = "gradient_terms";
 /// `/agent_<i>/incoming_terms`: the gradient terms addressed to agent i, one message per

@@ -205,9 +205,13 @@ MARGINS = {"agent_collision": "min_margin", "obstacle_collision": "min_margin",
            "singularity": "max_abs_theta"}
 
 
-@pytest.mark.parametrize("name", ["paper", "heterogeneous", "ring8"])
+@pytest.mark.parametrize("name,source", [("paper", "odometry"), ("heterogeneous", "odometry"),
+                                         ("ring8", "odometry"), ("paper", "pose")])
 @needs_root
-def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(name, tmp_path):
+def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(name, source,
+                                                                               tmp_path):
+    """With the pose source (velocities estimated) the run must converge with every spec held
+    too; its settling times are longer (printed, not compared: docs/plants.md)."""
     assert not ROOT_MISSING, ROOT_MISSING
     scenario = REPO / "config" / f"{name}.yaml"
     ref = tmp_path / "simulate"
@@ -215,7 +219,8 @@ def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(
                    check=True, capture_output=True, timeout=300)
     out = tmp_path / "mujoco"
     cmd = ["unshare", "-n", "sh", "-c", NETNS, str(FORMATION), "launch", str(scenario),
-           "--plant", "mujoco", "--python", sys.executable, "--out", str(out), "-q"]
+           "--plant", "mujoco", "--state-source", source, "--python", sys.executable,
+           "--out", str(out), "-q"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     logs = "\n".join(f"--- {f.name}\n{f.read_text()[-1500:]}"
                      for f in sorted((out / "logs").glob("*.log")))
@@ -228,7 +233,7 @@ def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(
     assert obs["refused_not_finite"] == 0 and obs["refused_not_unit"] == 0, obs
     assert got["ticks"] == want["ticks"] and got["clock"] == "realtime"
     assert got["specs"]["formation"]["max_final_error"] < got["specs"]["formation"]["tolerance"]
-    rows = [f"{name}: spec, simulate (world_node's integrator), MuJoCo, difference"]
+    rows = [f"{name} ({source}): spec, simulate (world_node's integrator), MuJoCo, difference"]
     for spec, key in MARGINS.items():
         a, b = want["specs"][spec][key], got["specs"][spec][key]
         if a is None or b is None:  # no obstacle in the scenario
@@ -240,7 +245,8 @@ def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(
         assert (e["i"], e["j"]) == (f["i"], f["j"])
         rows.append(f"  settling {e['i']}-{e['j']}        {e['settling_time']:10.2f} "
                     f"{f['settling_time']:10.2f} {f['settling_time'] - e['settling_time']:+.2f}")
-        assert abs(e["settling_time"] - f["settling_time"]) <= SETTLING_TOL, (e, f)
+        if source == "odometry":
+            assert abs(e["settling_time"] - f["settling_time"]) <= SETTLING_TOL, (e, f)
     done = [line for line in (out / "logs" / "mujoco_plant.log").read_text().splitlines()
             if "done:" in line]
     assert done, "the plant did not finish its run"
