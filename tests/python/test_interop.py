@@ -20,8 +20,6 @@ rclpy's graph and decoded with Cyclone DDS from a hand-written IDL of the Jazzy 
 import csv
 import json
 import math
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -30,7 +28,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 PROBE = Path(__file__).resolve().parent / "interop_probe.py"
-IN_CI = os.environ.get("CI") == "true"
+from guards import namespace_missing, skip_or_fail
 AGENTS = [1, 2, 3, 4]
 NODES = ["/world"] + [f"/agent_{i}" for i in AGENTS]
 NETNS = ('ip link set lo up && ip link set lo multicast on && '
@@ -38,12 +36,7 @@ NETNS = ('ip link set lo up && ip link set lo multicast on && '
 
 
 def _missing():
-    why = []
-    if os.geteuid() != 0:
-        why.append("not root (the runs need `unshare -n`)")
-    for tool in ("unshare", "ip"):
-        if shutil.which(tool) is None:
-            why.append(f"`{tool}` not found")
+    why = namespace_missing()
     for b in ("formation", "world_node", "agent_node"):
         if not (REPO / "target" / "release" / b).is_file():
             why.append(f"target/release/{b} not built (cargo build --release)")
@@ -57,12 +50,7 @@ def _missing():
     return why
 
 
-MISSING = _missing()
-if MISSING:
-    _msg = "rclpy interop tests cannot run: " + "; ".join(MISSING)
-    if IN_CI:
-        pytest.fail(_msg + " (CI=true: this must not be skipped)", pytrace=False)
-    pytest.skip(_msg, allow_module_level=True)
+skip_or_fail(_missing(), "rclpy interop tests")
 
 import yaml  # noqa: E402  (after the check above)
 

@@ -10,8 +10,6 @@ under CI=true, where it fails.
 
 import json
 import math
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -19,7 +17,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-IN_CI = os.environ.get("CI") == "true"
+from guards import IN_CI, namespace_missing, skip_or_fail
 NETNS = ('ip link set lo up && ip link set lo multicast on && '
          'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 FORMATION = REPO / "target" / "release" / "formation"
@@ -39,12 +37,7 @@ def _missing():
     return why
 
 
-MISSING = _missing()
-if MISSING:
-    _msg = "MuJoCo plant tests cannot run: " + "; ".join(MISSING)
-    if IN_CI:
-        pytest.fail(_msg + " (CI=true: this must not be skipped)", pytrace=False)
-    pytest.skip(_msg, allow_module_level=True)
+skip_or_fail(_missing(), "MuJoCo plant tests")
 
 import mujoco  # noqa: E402  (after the check above)
 import numpy as np  # noqa: E402
@@ -176,12 +169,7 @@ def test_the_plant_exits_2_on_bad_input(tmp_path):
 # ---------------------------------------------------------------------------------------------
 
 def _root_missing():
-    why = []
-    if os.geteuid() != 0:
-        why.append("not root (the runs need `unshare -n`)")
-    for tool in ("unshare", "ip"):
-        if shutil.which(tool) is None:
-            why.append(f"`{tool}` not found")
+    why = namespace_missing()
     for b in ("agent_node", "monitor_node"):
         if not (REPO / "target" / "release" / b).is_file():
             why.append(f"target/release/{b} not built")
