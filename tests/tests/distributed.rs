@@ -239,9 +239,7 @@ fn realtime_agents_on_odometry_converge_and_the_monitor_judges_the_run_as_the_wo
     let paper = paper_with_t_final(&dir, 12.0);
     let script = format!(
         r#"S="{s}"; O="{o}"
-"$B/monitor_node" --scenario "$S" --clock realtime --out "$O/monitor" 2>"$O/monitor.log" & M=$!
-"$B/formation" launch "$S" --out "$O/run" --clock realtime --state-source odometry --quiet; echo launch_exit=$?
-wait $M; echo monitor_exit=$?
+"$B/formation" launch "$S" --out "$O/run" --clock realtime --state-source odometry --monitor; echo launch_exit=$?
 "#,
         s = paper.display(),
         o = dir.display()
@@ -252,13 +250,18 @@ wait $M; echo monitor_exit=$?
         "odometry run",
     );
     let out = text(&o);
-    assert!(out.contains("launch_exit=0"), "{out}");
-    assert!(
-        out.contains("monitor_exit=0"),
-        "{out}\n{}",
-        std::fs::read_to_string(dir.join("monitor.log")).unwrap_or_default()
-    );
     let run = dir.join("run");
+    // `--monitor`: monitor_node beside the world, its verdict printed beside the world's (the
+    // launcher fails the run if the monitor fails)
+    assert!(
+        out.contains("launch_exit=0"),
+        "{out}\n{}",
+        std::fs::read_to_string(run.join("logs/monitor.log")).unwrap_or_default()
+    );
+    assert!(
+        out.contains("monitor_node (judged from the odometry topics alone) agrees"),
+        "{out}"
+    );
     let s = summary(&run);
     assert_eq!(s["clock"], "realtime");
     assert_converged(&s, 1e-3);
@@ -267,7 +270,7 @@ wait $M; echo monitor_exit=$?
         assert_eq!(extra["source_refused"], 0, "agent {id}: {extra}");
     }
 
-    let m = summary(&dir.join("monitor"));
+    let m = summary(&run.join("monitor"));
     let obs = &m["observed"];
     assert_eq!(obs["complete"], true, "{obs}");
     assert_eq!(
@@ -321,7 +324,7 @@ wait $M; echo monitor_exit=$?
             .map(|l| l.split(',').map(str::to_string).collect())
             .collect()
     };
-    let (ra, rb) = (rows(&run), rows(&dir.join("monitor")));
+    let (ra, rb) = (rows(&run), rows(&run.join("monitor")));
     assert_eq!(ra.len(), rb.len());
     assert_eq!(ra[0], rb[0]);
     for (x, y) in ra[1..].iter().zip(&rb[1..]) {
@@ -348,6 +351,34 @@ wait $M; echo monitor_exit=$?
     );
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(text(&o).contains("runs realtime only"), "{}", text(&o));
+    // flags that contradict the plant are refused with the reason, before anything starts
+    for (flags, why) in [
+        (
+            &["--plant", "mujoco", "--clock", "lockstep"][..],
+            "--plant mujoco runs realtime only",
+        ),
+        (
+            &["--plant", "mujoco", "--state-source", "world"][..],
+            "drop --state-source world",
+        ),
+        (
+            &["--state-source", "pose", "--clock", "realtime"][..],
+            "world_node publishes no",
+        ),
+        (
+            &["--plant", "mujoco", "--python", "/nonexistent/python"][..],
+            "tests/setup_venv.sh",
+        ),
+    ] {
+        let o = launch(
+            &paper,
+            &dir.join("refused"),
+            &[flags, &["--quiet"]].concat(),
+            Duration::from_secs(30),
+        );
+        assert_eq!(o.status.code(), Some(2), "{flags:?}: {}", text(&o));
+        assert!(text(&o).contains(why), "{flags:?}: {}", text(&o));
+    }
 }
 
 /// Scenarios nobody tuned (`formation generate --seed 0` and `--seed 1`, 5 s each) distributed
