@@ -20,8 +20,8 @@ Arguments:
 Every node gets ``--ros-args -r __node:=<name> -r __ns:=/ --params-file <use_sim_time: true>``
 from launch_ros, which the nodes parse themselves (ros2-client does not). When ``/world``
 exits (the run is over, or it failed), the launch shuts down; the agents exit on the
-world's DONE anyway. The exit status and files are those of ``world_node``; there is no
-summary table (``formation launch`` prints one).
+world's DONE anyway. The exit status and files are those of ``world_node``, which prints the
+summary table as its last output.
 
 Unlike ``formation launch`` this does not validate the scenario before starting: an invalid
 one makes every node exit with status 2 and the reason in its log.
