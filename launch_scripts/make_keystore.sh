@@ -17,7 +17,7 @@
 # authenticated with AES-GCM. data_protection_kind (a second, end-to-end encryption of the payload
 # alone) is NONE: with RustDDS 0.15.1 it broke every run of the nodes (no sample ever decrypted,
 # docs/security.md, "Limits").
-# One enclave per node: /world and /agent_<id>. Each permissions document grants exactly the DDS
+# One enclave per node: /world, /agent_<id> and /monitor. Each permissions document grants exactly the DDS
 # topics that node creates (deny by default); an agent may publish only its own wrench,
 # gradient_terms and status (and its terms into the other agents' incoming_terms). Keys are unencrypted PKCS#8 files (RustDDS 0.15 reads no other).
 # --domain D: valid on ROS domain D only (default: any domain, 0..232). --days: validity (3650).
@@ -194,5 +194,12 @@ for id in $ids; do
   enclave "agent_$id" "$pub" "$sub"
 done
 
-echo "keystore $ks: CA, enclaves /world $(for id in $ids; do printf '/agent_%s ' "$id"; done)"
+# /monitor (monitor_node/src/main.rs; no parameter services): reads every body's odometry and
+# every agent's wrench, publishes nothing of the run's (a judge, not a participant).
+pub="${common_pub[*]}"
+sub="${common_sub[*]}"
+for id in $ids; do sub+=" rt/agent_$id/odom rt/agent_$id/wrench"; done
+enclave monitor "$pub" "$sub"
+
+echo "keystore $ks: CA, enclaves /world $(for id in $ids; do printf '/agent_%s ' "$id"; done)/monitor"
 echo "run a node with: ROS_SECURITY_ENABLE=true ROS_SECURITY_KEYSTORE=$ks <node> ..."

@@ -358,3 +358,38 @@ fn a_missing_enclave_or_a_bad_variable_is_a_clear_error() {
         "{e}"
     );
 }
+
+/// The monitor's enclave (`launch_scripts/make_keystore.sh`) lets it read every body's odometry
+/// and every agent's wrench and write nothing of the run's: a judge, not a participant. (A
+/// secure lockstep run with monitor_node beside world_node held every spec and agreed with the
+/// world, by hand: docs/plants.md.)
+#[test]
+fn the_monitors_enclave_reads_the_odometry_and_wrenches_and_writes_nothing_of_the_run() {
+    let dir = scratch("security-monitor-enclave");
+    let ks = dir.join("keystore");
+    make_keystore("1,2,5", &ks);
+    let xml = read(&ks.join("enclaves/monitor"), "permissions.xml");
+    let section = |tag: &str| -> Vec<String> {
+        let open = format!("<{tag}>");
+        let close = format!("</{tag}>");
+        let s = &xml[xml.find(&open).unwrap() + open.len()..xml.find(&close).unwrap()];
+        s.split("<topic>")
+            .skip(1)
+            .map(|t| t.split("</topic>").next().unwrap_or("").to_string())
+            .collect()
+    };
+    let (publish, subscribe) = (section("publish"), section("subscribe"));
+    assert_eq!(
+        publish,
+        ["ros_discovery_info", "rt/rosout", "rt/parameter_events"],
+        "{xml}"
+    );
+    for id in [1, 2, 5] {
+        for leaf in ["odom", "wrench"] {
+            let t = format!("rt/agent_{id}/{leaf}");
+            assert!(subscribe.contains(&t), "{t} not readable: {xml}");
+        }
+    }
+    assert_eq!(subscribe.len(), 2 + 3 * 2, "nothing else: {subscribe:?}");
+    assert!(ks.join("enclaves/monitor/permissions.p7s").is_file());
+}
