@@ -21,7 +21,7 @@ use crate::dynamics::rk4_step;
 use crate::geometry;
 use crate::scenario::AgentParams;
 use crate::state::AgentState;
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector6};
 use std::f64::consts::TAU;
 
 /// One sample of a body as a plant publishes it.
@@ -90,6 +90,35 @@ pub fn euler_from_rotation(r: &Matrix3<f64>) -> Vector3<f64> {
     Vector3::new(phi, theta, psi)
 }
 
+/// The rotation vector (axis times angle, angle in [0, pi]) of the rotation matrix `m`, robust
+/// to rounding: a body at rest gives `r r0^T` with a trace a hair above 3, where nalgebra's
+/// `Rotation3::scaled_axis` (`acos((trace - 1) / 2)`) is NaN. That NaN, in a neighbour's
+/// velocity, once put an agent on the fail-safe wrench for the rest of a run (measured:
+/// the pose source, paper scenario, from t = 11.5 s).
+pub fn rotation_vector(m: &Matrix3<f64>) -> Vector3<f64> {
+    // sin(angle) * axis from the skew part, cos(angle) from the trace; atan2 takes both.
+    let s = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    ) * 0.5;
+    let c = ((m.trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
+    let sin = s.norm();
+    if sin < 1e-12 {
+        if c > 0.0 {
+            return s; // within rounding of no rotation: sin(angle) * axis is the vector
+        }
+        // a half turn: the axis from the symmetric part (not reached within one period)
+        let b = (m + Matrix3::identity()) * 0.5;
+        let k = (0..3)
+            .max_by(|&i, &j| b[(i, i)].total_cmp(&b[(j, j)]))
+            .unwrap_or(0);
+        let axis = b.column(k).normalize();
+        return axis * std::f64::consts::PI;
+    }
+    s / sin * sin.atan2(c)
+}
+
 /// The rotation of a unit quaternion `(w, x, y, z)`.
 fn rotation_of(q: &[f64; 4]) -> Matrix3<f64> {
     let u = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
@@ -146,11 +175,12 @@ impl Differentiator {
             let dt = t - t0;
             if dt > 0.0 {
                 let lin = (p - p0) / dt;
-                let delta = Rotation3::from_matrix_unchecked(r * r0.transpose());
-                let ang = delta.scaled_axis() / dt;
+                let ang = rotation_vector(&(r * r0.transpose())) / dt;
                 let d = Vector6::new(lin[0], lin[1], lin[2], ang[0], ang[1], ang[2]);
-                let a = dt / (self.tau + dt);
-                self.v += a * (d - self.v);
+                if d.iter().all(|x| x.is_finite()) {
+                    let a = dt / (self.tau + dt);
+                    self.v += a * (d - self.v);
+                }
             }
         }
         self.last = Some((t, *p, *r));
@@ -326,6 +356,7 @@ pub fn sample_of(t: f64, state: &AgentState, twist: bool) -> Sample {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Rotation3;
     use proptest::prelude::*;
 
     fn angles() -> impl Strategy<Value = Vector3<f64>> {
@@ -501,5 +532,38 @@ mod tests {
             worst < 0.05 * speed,
             "worst error {worst} at speeds up to {speed}"
         );
+    }
+
+    #[test]
+    fn a_body_at_rest_whose_rotation_rounds_a_hair_past_identity_has_zero_rate() {
+        // the trace of r r0^T a hair above 3: nalgebra's scaled_axis gives NaN here
+        let r0 = Matrix3::identity();
+        let mut r = Matrix3::identity() * (1.0 + 4.0 * f64::EPSILON);
+        r[(1, 0)] = 1e-15;
+        r[(0, 1)] = -1e-15;
+        assert!(Rotation3::from_matrix_unchecked(r * r0.transpose())
+            .scaled_axis()
+            .iter()
+            .any(|x| x.is_nan()));
+        let w = rotation_vector(&(r * r0.transpose()));
+        assert!(w.amax() < 1e-14, "{w}");
+        let mut d = Differentiator::new(0.02);
+        d.update(0.0, &Vector3::zeros(), &r0);
+        let v = d.update(0.01, &Vector3::zeros(), &r);
+        assert!(v.iter().all(|x| x.is_finite()) && v.amax() < 1e-12, "{v}");
+    }
+
+    proptest! {
+        /// The robust rotation vector is the rotation's own, over every angle one period can
+        /// turn (and far beyond).
+        #[test]
+        fn the_rotation_vector_is_the_rotations_axis_times_angle(
+            axis in vec3(1.0), angle in 0.0..3.1f64
+        ) {
+            prop_assume!(axis.norm() > 0.1);
+            let w = axis.normalize() * angle;
+            let m = Rotation3::from_scaled_axis(w).into_inner();
+            prop_assert!((rotation_vector(&m) - w).amax() < 1e-9, "{} vs {w}", rotation_vector(&m));
+        }
     }
 }
