@@ -235,6 +235,11 @@ def test_mujoco_runs_converge_with_every_spec_held_as_the_world_integrator_does(
                     f"{f['settling_time']:10.2f} {f['settling_time'] - e['settling_time']:+.2f}")
         if source == "odometry":
             assert abs(e["settling_time"] - f["settling_time"]) <= SETTLING_TOL, (e, f)
+    # No agent computed from a NaN or an undefined potential (the fail-safe wrench): a NaN
+    # velocity estimate once did that from t = 11.5 s on the pose source.
+    for i in [a["id"] for a in got["agents"]]:
+        extra = _stats(out / "logs" / f"agent_{i}.log")["extra"]
+        assert extra["fail_safe_ticks"] == 0 and extra["source_refused"] == 0, (i, extra)
     done = [line for line in (out / "logs" / "mujoco_plant.log").read_text().splitlines()
             if "done:" in line]
     assert done, "the plant did not finish its run"
