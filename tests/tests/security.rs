@@ -335,7 +335,7 @@ fn a_missing_enclave_or_a_bad_variable_is_a_clear_error() {
         "{e}"
     );
     assert!(
-        e.contains("enclaves in this keystore: /agent_1, /agent_2, /world"),
+        e.contains("enclaves in this keystore: /agent_1, /agent_2, /monitor, /world"),
         "{e}"
     );
     // A missing file of the node's own enclave.
