@@ -11,8 +11,8 @@
 //!   corrected by the pose); the others by filtered finite differences
 //!   ([`formation_core::observe::Differentiator`], time constant [`OTHERS_TAU`]), which only
 //!   the safety layer's prediction of a neighbour uses. Finite differences for the own body
-//!   too made the paper scenario leave the workspace after 19 s (measured): their lag
-//!   destabilises the damping.
+//!   too made the paper scenario leave the workspace after 19 s (measured before the NaN fix
+//!   of `observe::rotation_vector`; not measured again).
 //!
 //! The per-body source runs realtime only: a sample's stamp gives its tick
 //! (`round(stamp / control period)`), and the realtime protocol starts a tick once it holds a

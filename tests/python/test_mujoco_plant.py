@@ -181,13 +181,16 @@ needs_root = pytest.mark.skipif(bool(ROOT_MISSING) and not IN_CI,
                                 reason="; ".join(ROOT_MISSING) or "-")
 
 # The margins of a MuJoCo run may differ from the in-process run's by this much [m, rad], and
-# the settling times by SETTLING_TOL. The integrators differ (MuJoCo's RK4 vs world_node's),
-# but mostly the realtime loop does: a u comes some time within its period, now and then a
-# tick late, and the formation's place in space (not fixed by the formation, only its shape)
-# drifts with that. Measured on this machine: margins within 2e-5..3e-2, settling within 0.4 s
-# (docs/plants.md). A frame or sign error in the plant moves them by metres, or never settles.
-MARGIN_TOL = 0.05
-SETTLING_TOL = 0.5  # [s]
+# the settling times by SETTLING_TOL: a sanity band, not a measurement (docs/plants.md has the
+# measured table). The integrators differ (MuJoCo's RK4 vs world_node's), but mostly the
+# realtime loop does: a u comes some time within its period, now and then a tick late, and the
+# path, and the formation's place in space (not fixed by the formation, only its shape), drift
+# with that. Measured on this machine: margins within 2e-5..3e-2 and settling within 0.4 s on a
+# quiet start; a run whose first ticks were disturbed (agents' first wrenches 30-40 ms late)
+# settled 1.4 s later and moved a margin by 6 cm. A frame or sign error in the plant moves them
+# by metres, or never settles.
+MARGIN_TOL = 0.2
+SETTLING_TOL = 3.0  # [s]
 MARGINS = {"agent_collision": "min_margin", "obstacle_collision": "min_margin",
            "workspace_boundary": "min_margin", "connectivity": "min_margin",
            "singularity": "max_abs_theta"}
@@ -260,15 +263,16 @@ def _stats(log):
 @needs_root
 def test_bad_odometry_is_refused_and_a_silent_body_makes_the_others_brake(tmp_path):
     """The plant sends a NaN pose of body 2 at tick 200, a stamp 10 ticks back for body 2 at
-    tick 300, and nothing of body 3 for ticks 400-429 (8 s of the paper scenario)."""
+    tick 300, and nothing of body 3 for ticks 400-429 (12 s of the paper scenario: a run whose
+    start is disturbed can take 10 s to settle)."""
     assert not ROOT_MISSING, ROOT_MISSING
     import yaml
     resolved = tmp_path / "paper.resolved.yaml"
     subprocess.run([str(FORMATION), "check", str(REPO / "config/paper.yaml"), "--resolved",
                     str(resolved)], check=True, capture_output=True)
     doc = yaml.safe_load(resolved.read_text())
-    doc["simulation"]["t_final"] = 8.0
-    short = tmp_path / "paper8.yaml"
+    doc["simulation"]["t_final"] = 12.0
+    short = tmp_path / "paper12.yaml"
     short.write_text(yaml.safe_dump(doc))
     out = tmp_path / "run"
     faults = ["nan-pose:2@200", "stamp-back:2@300", "silent:3@400+30"]

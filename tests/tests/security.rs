@@ -262,7 +262,7 @@ fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent
         .find(|l| l.contains("every agent is READY and discovered after"))
         .unwrap_or("(no start-up line)");
     eprintln!(
-        "MEASURED: keystore (5 enclaves) {keystore_s:.2} s; secure run wall {run_s:.1} s \
+        "MEASURED: keystore (6 enclaves) {keystore_s:.2} s; secure run wall {run_s:.1} s \
          (summary wall_s {}); start-up: {}",
         s["wall_s"],
         startup.trim()
