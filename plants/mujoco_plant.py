@@ -20,8 +20,10 @@ per-robot topics.
   frame as REP 105 defines it), `/agent_<i>/pose` (geometry_msgs/PoseStamped, the same pose
   alone, as a motion-capture system gives it) and `/clock` (rosgraph_msgs/Clock, the simulated
   time).
-* Realtime: tick k+1 is published at wall time start + (k+1) * period. Until every agent has
-  sent a first wrench, tick 0 is published again every period (the agents start on it).
+* Realtime: tick k+1 is published at wall time start + (k+1) * period; after a tick more than
+  a period late the schedule starts again from then (no burst of catch-up steps). Until every
+  agent has sent a first wrench, tick 0 is published again every period (the agents start on
+  it).
 * Ends after the run's last tick (t_final), with a summary line on stderr.
 
 Topic names are remappable with `--ros-args -r`. Exit status: 0 done, 2 bad input, 3 failed
@@ -469,8 +471,14 @@ def run(plant, s, args):
         spin_until(t0 + k * period)
         behind = time.monotonic() - (t0 + k * period)
         if behind > period:
+            # Late by more than a period (this process was not scheduled): step once and
+            # start the schedule again from now. Catching up instead, several periods back to
+            # back, left the agents no time to answer: every body went onto the fail-safe
+            # wrench for ~22 ticks (measured, ring8 on the 2-core machine). Simulated time then
+            # runs that much behind the wall clock.
             late += 1
             worst = max(worst, behind)
+            t0 += behind
         plant.step_period(k - 1, args.max_u_age)
         publish(k)
         for tick, n, held in plant.events:
