@@ -205,7 +205,7 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
         )));
     }
     let mut wire = Wire::new(sh, &s, clock, args.node.clock, idx)?;
-    wire.use_source(args.state_source, &s)?;
+    wire.use_source(args.state_source, &s, idx)?;
     wire.faults = args.inject_fault.clone();
     let mut a = Agent::new(
         s,
@@ -274,6 +274,27 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     wire.publish_status(state, a.last_tick, status);
     wire.linger();
     outcome
+}
+
+/// Every new sample of each body's subscription (`subs[j]` is body j's), through its observer,
+/// into the protocol.
+fn feed<M>(
+    subs: &[Sub<M>],
+    sample_of: fn(&M) -> formation_core::observe::Sample,
+    bodies: &mut source::Bodies,
+    p: &mut Protocol,
+) -> Result<(), Abort>
+where
+    M: formation_msgs::RosMessage,
+{
+    for (j, sub) in subs.iter().enumerate() {
+        for m in sub.take_all()? {
+            if let Some(st) = bodies.observe(j, &sample_of(&m)) {
+                p.on_body(j, st, Instant::now());
+            }
+        }
+    }
+    Ok(())
 }
 
 fn check_stop() -> Result<(), Abort> {
@@ -347,6 +368,7 @@ impl Wire {
         &mut self,
         source: StateSource,
         s: &formation_core::Scenario,
+        idx: usize,
     ) -> anyhow::Result<()> {
         self.source = source;
         let Some(leaf) = source.leaf() else {
@@ -354,30 +376,15 @@ impl Wire {
         };
         for &id in &self.ids.clone() {
             let t = agent_topic(id, leaf);
-            match source {
-                StateSource::Pose => self
-                    .pose_subs
-                    .push(self.sh.subscription(&t, qos::best_effort())?),
-                _ => self
-                    .odom_subs
-                    .push(self.sh.subscription(&t, qos::best_effort())?),
+            if source == StateSource::Pose {
+                self.pose_subs
+                    .push(self.sh.subscription(&t, qos::best_effort())?);
+            } else {
+                self.odom_subs
+                    .push(self.sh.subscription(&t, qos::best_effort())?);
             }
         }
-        self.bodies = Some(match source {
-            // A pose alone: my own body's velocity from my model, the others' by differences.
-            StateSource::Pose => {
-                let me = s.index_of(self.me).unwrap_or(0);
-                let model = formation_core::observe::Predictor::new(
-                    &s.agents[me],
-                    s.gravity,
-                    s.physics_step,
-                    source::OWN_MODEL_GAIN,
-                );
-                source::Bodies::new(&self.ids, self.clock, source::OTHERS_TAU, Some((me, model)))
-            }
-            // Odometry carries the twist: the observers estimate nothing.
-            _ => source::Bodies::new(&self.ids, self.clock, 0.0, None),
-        });
+        self.bodies = Some(source::Bodies::for_source(source, s, idx, self.clock));
         Ok(())
     }
 
@@ -386,21 +393,8 @@ impl Wire {
         let Some(bodies) = self.bodies.as_mut() else {
             return Ok(());
         };
-        for (j, sub) in self.odom_subs.iter().enumerate() {
-            for m in sub.take_all()? {
-                if let Some(st) = bodies.observe(j, &cv::sample_of_odometry(&m)) {
-                    p.on_body(j, st, Instant::now());
-                }
-            }
-        }
-        for (j, sub) in self.pose_subs.iter().enumerate() {
-            for m in sub.take_all()? {
-                if let Some(st) = bodies.observe(j, &cv::sample_of_pose_stamped(&m)) {
-                    p.on_body(j, st, Instant::now());
-                }
-            }
-        }
-        Ok(())
+        feed(&self.odom_subs, cv::sample_of_odometry, bodies, p)?;
+        feed(&self.pose_subs, cv::sample_of_pose_stamped, bodies, p)
     }
 
     /// The run: samples from DDS into the protocol, its actions out, until the world ends it

@@ -21,21 +21,12 @@
 //! non-unit quaternions are refused and counted, never turned into a state.
 
 use formation_core::observe::{Observer, Predictor, Refusal, Refusals, Sample};
-use formation_core::AgentId;
+use formation_core::{AgentId, Scenario};
 use formation_msgs::builtin_interfaces::Time;
 use formation_msgs::formation_msgs::AgentState as StateMsg;
 use ros_shell::TickClock;
 
-/// `--state-source`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum StateSource {
-    /// `/world/states` from `world_node`.
-    World,
-    /// `nav_msgs/Odometry` per body on `/agent_<j>/odom`.
-    Odometry,
-    /// `geometry_msgs/PoseStamped` per body on `/agent_<j>/pose` (velocities estimated).
-    Pose,
-}
+pub use ros_shell::node::StateSource;
 
 /// Time constant [s] of the finite-difference velocity of the other bodies (pose source).
 pub const OTHERS_TAU: f64 = 0.02;
@@ -43,17 +34,6 @@ pub const OTHERS_TAU: f64 = 0.02;
 /// Correction gain of the own body's model-based velocity (pose source): with the model
 /// exact it changes nothing; it takes up what the model misses in a few samples.
 pub const OWN_MODEL_GAIN: f64 = 0.3;
-
-impl StateSource {
-    /// The topic leaf of body j's samples, for a per-body source.
-    pub fn leaf(self) -> Option<&'static str> {
-        match self {
-            StateSource::World => None,
-            StateSource::Odometry => Some(ros_shell::names::ODOM),
-            StateSource::Pose => Some(ros_shell::names::POSE),
-        }
-    }
-}
 
 /// One observer per body, turning samples into the state messages the protocol takes.
 pub struct Bodies {
@@ -93,6 +73,21 @@ impl Bodies {
             refused: Refusals::default(),
             before_start: 0,
             last: vec![None; ids.len()],
+        }
+    }
+
+    /// The observers a per-body `source` needs for agent `s.agents[me]`: odometry carries the
+    /// twist (nothing to estimate); a pose alone gives my own body's velocity from my model and
+    /// the others' by filtered differences.
+    pub fn for_source(source: StateSource, s: &Scenario, me: usize, clock: TickClock) -> Bodies {
+        let ids: Vec<AgentId> = s.agents.iter().map(|a| a.id).collect();
+        match source {
+            StateSource::Pose => {
+                let model =
+                    Predictor::new(&s.agents[me], s.gravity, s.physics_step, OWN_MODEL_GAIN);
+                Bodies::new(&ids, clock, OTHERS_TAU, Some((me, model)))
+            }
+            StateSource::World | StateSource::Odometry => Bodies::new(&ids, clock, 0.0, None),
         }
     }
 

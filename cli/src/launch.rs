@@ -20,6 +20,7 @@ use crate::plant::{MujocoPlant, PlantKind};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use formation_core::run::ClockMode;
+use ros_shell::node::StateSource;
 use ros_shell::process::{exit, Progress};
 use std::fs::{File, OpenOptions};
 use std::io::{IsTerminal, Read, Seek, SeekFrom, Write};
@@ -90,8 +91,8 @@ pub struct LaunchArgs {
     /// `pose` (`geometry_msgs/PoseStamped` per body on `/agent_<j>/pose`, velocities estimated;
     /// `--plant mujoco` only); docs/distributed.md, "State sources". Default: world with the
     /// world plant, odometry with MuJoCo.
-    #[arg(long, value_parser = ["world", "odometry", "pose"])]
-    pub state_source: Option<String>,
+    #[arg(long, value_enum)]
+    pub state_source: Option<StateSource>,
     /// Which process integrates the bodies: `world` (world_node) or `mujoco` (MuJoCo, an rclpy
     /// node; realtime, agents on odometry, judged by monitor_node into OUT; docs/plants.md).
     #[arg(long, value_enum, default_value_t = PlantKind::World)]
@@ -375,23 +376,30 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     } else {
         ClockMode::Lockstep
     });
-    let source = args
-        .state_source
-        .clone()
-        .unwrap_or_else(|| if mujoco { "odometry" } else { "world" }.to_string());
+    let source = args.state_source.unwrap_or(if mujoco {
+        StateSource::Odometry
+    } else {
+        StateSource::World
+    });
     if mujoco {
         if clock != ClockMode::Realtime {
             bail!("--plant mujoco runs realtime only (MuJoCo steps on the wall clock): drop --clock lockstep");
         }
-        if source == "world" {
+        if source == StateSource::World {
             bail!("--plant mujoco publishes odometry and poses, not /world/states: drop --state-source world");
         }
         if args.record.is_some() {
             bail!("--record is written by world_node: it is not available with --plant mujoco");
         }
     }
-    if source == "pose" && !mujoco {
+    if source == StateSource::Pose && !mujoco {
         bail!("--state-source pose: world_node publishes no /agent_<j>/pose; use it with --plant mujoco (or --state-source odometry)");
+    }
+    if source != StateSource::World && clock != ClockMode::Realtime {
+        bail!(
+            "--state-source {} runs realtime only (a per-body source has no lockstep tick): add --clock realtime",
+            source.as_str()
+        );
     }
     let monitor = args.monitor || mujoco;
     let world_bin = bin_dir.join("world_node");
@@ -476,16 +484,11 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     let started = Instant::now();
     let ros_params = parse_params(&args.params)?;
     let placement = Placement::new(args.affinity);
-    if source != "world" && clock != ClockMode::Realtime {
-        bail!(
-            "--state-source {source} runs realtime only (a per-body source has no lockstep tick): add --clock realtime"
-        );
-    }
     let agent_args = |id: u32| {
         let mut aargs = common.clone();
         aargs.extend(["--id".to_string(), id.to_string()]);
-        if source != "world" {
-            aargs.extend(["--state-source".to_string(), source.clone()]);
+        if source != StateSource::World {
+            aargs.extend(["--state-source".to_string(), source.as_str().to_string()]);
         }
         aargs.extend(ros_params_for(&ros_params, &format!("agent_{id}")));
         aargs
@@ -498,7 +501,7 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 &p.python,
                 &[
                     // the monitor reads odometry; the agents read their source
-                    if source == "pose" {
+                    if source == StateSource::Pose {
                         p.args(&resolved, domain, 1, n, args.startup_timeout)
                     } else {
                         p.args(&resolved, domain, n + 1, 0, args.startup_timeout)

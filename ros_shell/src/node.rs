@@ -8,6 +8,38 @@ use std::time::Duration;
 
 pub use formation_core::run::ClockMode;
 
+/// Where an agent takes the bodies' states from (`agent_node --state-source`, `formation
+/// launch --state-source`; docs/plants.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StateSource {
+    /// `/world/states` from `world_node`.
+    World,
+    /// `nav_msgs/Odometry` per body on `/agent_<j>/odom`.
+    Odometry,
+    /// `geometry_msgs/PoseStamped` per body on `/agent_<j>/pose` (velocities estimated).
+    Pose,
+}
+
+impl StateSource {
+    /// The topic leaf of body j's samples, for a per-body source.
+    pub fn leaf(self) -> Option<&'static str> {
+        match self {
+            StateSource::World => None,
+            StateSource::Odometry => Some(crate::names::ODOM),
+            StateSource::Pose => Some(crate::names::POSE),
+        }
+    }
+
+    /// The name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StateSource::World => "world",
+            StateSource::Odometry => "odometry",
+            StateSource::Pose => "pose",
+        }
+    }
+}
+
 /// The arguments every node takes (`agent_node` and `world_node` flatten them into theirs).
 #[derive(clap::Args, Debug, Clone)]
 pub struct NodeArgs {
