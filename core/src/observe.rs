@@ -320,11 +320,11 @@ impl Observer {
         let q = unwrapped_euler(&r, self.last.as_ref().map(|a| a.angles()).as_ref());
         let p = s.position;
         let x = Vector6::new(p[0], p[1], p[2], q[0], q[1], q[2]);
-        let diff = self.diff.update(s.t, &s.position, &r);
+        // Only the estimate in use is updated (a body's topic gives a twist always or never).
         let v = match (&s.twist, self.model.as_mut()) {
             (Some(tw), _) => world_velocity(&r, tw),
             (None, Some(m)) => m.update(s.t, &x),
-            (None, None) => diff,
+            (None, None) => self.diff.update(s.t, &s.position, &r),
         };
         let state = AgentState { x, v };
         self.last_t = Some(s.t);
