@@ -84,22 +84,20 @@ pub fn agent_params(
         args.node.tick_timeout,
         "Seconds without another agent's awaited terms before it counts as lost (--tick-timeout)",
     ));
-    p.declare(
-        Param::startup(
+    for (name, ticks, what) in [
+        (
             "max_terms_age",
-            Value::Integer(args.max_terms_age as i64),
+            args.max_terms_age,
             "Realtime: other agents' terms older than this many ticks are left out (--max-terms-age)",
-        )
-        .range(0.0, 1e9),
-    );
-    p.declare(
-        Param::startup(
+        ),
+        (
             "max_state_age",
-            Value::Integer(args.max_state_age as i64),
+            args.max_state_age,
             "Realtime: a body's state more than this many ticks older than mine makes this agent brake (--max-state-age)",
-        )
-        .range(0.0, 1e9),
-    );
+        ),
+    ] {
+        p.declare(Param::startup(name, Value::Integer(ticks as i64), what).range(0.0, 1e9));
+    }
     nd::apply_overrides(&mut p, ros)?;
     let settings = Settings::read(&p);
     Ok((p, settings))
