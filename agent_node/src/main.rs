@@ -221,7 +221,10 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32, Abort> {
     );
     let mut proto = None;
     let result = wire.handshake(&mut a, set.timeouts.startup).and_then(|()| {
-        wire.safety_pub = Some(wire.sh.publisher(names::SAFETY_REPORTS, qos::control())?);
+        wire.safety_pub = Some(
+            wire.sh
+                .publisher(names::SAFETY_REPORTS, qos::control_writer())?,
+        );
         let p = proto.insert(Protocol::new(
             wire.mode,
             set.timeouts,
@@ -316,9 +319,12 @@ impl Wire {
     ) -> anyhow::Result<Wire> {
         let ids: Vec<AgentId> = s.agents.iter().map(|a| a.id).collect();
         let me = ids[idx];
-        let terms_pub = sh.publisher(&agent_topic(me, names::GRADIENT_TERMS), qos::control())?;
-        let wrench_pub = sh.publisher(&agent_topic(me, names::WRENCH), qos::control())?;
-        let status_pub = sh.publisher(&agent_topic(me, names::STATUS), qos::control())?;
+        let terms_pub = sh.publisher(
+            &agent_topic(me, names::GRADIENT_TERMS),
+            qos::control_writer(),
+        )?;
+        let wrench_pub = sh.publisher(&agent_topic(me, names::WRENCH), qos::control_writer())?;
+        let status_pub = sh.publisher(&agent_topic(me, names::STATUS), qos::control_writer())?;
         // Best-effort reader of a reliable writer: no ACKNACK per tick (qos::best_effort).
         let states_sub = sh.subscription(names::WORLD_STATES, qos::best_effort())?;
         let obs0 = exchange::initial_observations(s);

@@ -20,6 +20,7 @@
 
 mod dist;
 mod layer;
+mod live;
 mod pong;
 mod procs;
 mod realtime;
@@ -120,6 +121,13 @@ pub struct BenchArgs {
     /// (docs/decisions/0001-poll-loop.md).
     #[arg(long, value_name = "ROUNDS")]
     loops: Option<usize>,
+    /// Only the cost of the live view: the largest `--agents` lattice (32 while `--agents` is
+    /// the default list, whose largest is 64) in
+    /// lockstep, `--runs` runs (default 3) with world_node serving `--live` (not paced,
+    /// `--live-rate 0`, no viewer) and as many without, alternating; ticks/s of both and the
+    /// slowdown (docs/live.md).
+    #[arg(long)]
+    live: bool,
 }
 
 /// One scenario of the bench.
@@ -273,6 +281,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         tick_timeout: a.tick_timeout,
         run_timeout: Duration::from_secs_f64(a.startup_timeout + 600.0),
         placement: Placement::new(a.affinity),
+        world_args: Vec::new(),
     };
     let (work, temp_work) = match &a.work_dir {
         Some(d) => (d.clone(), false),
@@ -287,6 +296,22 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             .with_context(|| format!("cannot create {}", work.display()))?;
         let code = pong::compare_loops(&exe, domain, a.pings, rounds, &work, &setup.placement)?;
         if temp_work {
+            let _ = std::fs::remove_dir_all(&work);
+        }
+        return Ok(code);
+    }
+
+    if a.live {
+        std::fs::create_dir_all(&work)
+            .with_context(|| format!("cannot create {}", work.display()))?;
+        let n = if a.agents == [4, 8, 16, 32, 64] {
+            32
+        } else {
+            a.agents.iter().copied().max().unwrap_or(32)
+        };
+        let s = truncated(&generate::lattice(n, a.seed), lattice_ticks(n, a.ticks));
+        let code = live::compare(&s, &format!("lattice{n}"), a.runs, &work, &setup)?;
+        if temp_work && code == 0 {
             let _ = std::fs::remove_dir_all(&work);
         }
         return Ok(code);

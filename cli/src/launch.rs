@@ -68,6 +68,18 @@ pub struct LaunchArgs {
     /// publishes and receives; docs/recording.md).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Serve the run live on the Foxglove WebSocket protocol (Foxglove, Lichtblick,
+    /// PlotJuggler) at HOST:PORT, default 127.0.0.1:8765; world_node serves it: states,
+    /// odometry, wrenches, /clock, /tf, markers, diagnostics, statuses (docs/live.md).
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1,
+          default_missing_value = formation_record::live::DEFAULT_ADDR,
+          value_parser = crate::parse_live_addr)]
+    pub live: Option<String>,
+    /// With `--live`, lockstep: the real-time factor the world holds the run to (simulated
+    /// time <= X * wall time), so that a viewer can follow it; 0 = as fast as possible.
+    #[arg(long, value_name = "X", default_value_t = formation_record::live::DEFAULT_RATE,
+          value_parser = crate::parse_live_rate)]
+    pub live_rate: f64,
     /// A ROS 2 parameter for the nodes, `[NODE:]NAME:=VALUE` (repeatable), passed as
     /// `--ros-args -p NAME:=VALUE`; NODE is `world`, `agents` or `agent_<id>` (default: every
     /// node; a node without that parameter ignores it). E.g. `--param world:markers_rate:=2`.
@@ -391,6 +403,9 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
         if args.record.is_some() {
             bail!("--record is written by world_node: it is not available with --plant mujoco");
         }
+        if args.live.is_some() {
+            bail!("--live is served by world_node, which --plant mujoco does not run: drop --live (or use the world plant)");
+        }
     }
     if source == StateSource::Pose && !mujoco {
         bail!("--state-source pose: world_node publishes no /agent_<j>/pose; use it with --plant mujoco (or --state-source odometry)");
@@ -478,6 +493,16 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
     }
 
     install_signal_handlers();
+    if let Some(addr) = &args.live {
+        eprintln!(
+            "live view on ws://{addr} (Foxglove WebSocket protocol, served by /world; docs/live.md), {}",
+            match (clock, args.live_rate) {
+                (ClockMode::Realtime, _) => "real time".to_string(),
+                (_, x) if x > 0.0 => format!("{x} x real time"),
+                _ => "not paced".to_string(),
+            }
+        );
+    }
     let n = s.agents.len();
     // procs[0] is the plant (world_node or MuJoCo), procs[1..=n] the agents, then the monitor.
     let mut procs: Vec<Proc> = Vec::with_capacity(n + 2);
@@ -518,6 +543,10 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
                 wargs.extend(["--out".to_string(), args.out.display().to_string()]);
                 if let Some(r) = &args.record {
                     wargs.extend(["--record".to_string(), r.display().to_string()]);
+                }
+                if let Some(addr) = &args.live {
+                    wargs.extend(["--live".to_string(), addr.clone()]);
+                    wargs.extend(["--live-rate".to_string(), args.live_rate.to_string()]);
                 }
                 wargs.extend(ros_params_for(&ros_params, "world"));
                 procs.push(spawn(

@@ -78,10 +78,37 @@ struct SimulateArgs {
     /// gradient terms, clock) into FILE (MCAP, ROS 2 CDR; docs/recording.md).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// Serve the run live on the Foxglove WebSocket protocol (Foxglove, Lichtblick,
+    /// PlotJuggler) at HOST:PORT, default 127.0.0.1:8765: the recorded topics plus /tf,
+    /// /world/markers and /diagnostics (docs/live.md).
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1,
+          default_missing_value = formation_record::live::DEFAULT_ADDR,
+          value_parser = parse_live_addr)]
+    live: Option<String>,
+    /// With `--live`: the real-time factor the run is held to (simulated time <= X * wall
+    /// time since the start), so that a viewer can follow it; 0 = as fast as possible.
+    #[arg(long, value_name = "X", default_value_t = formation_record::live::DEFAULT_RATE,
+          value_parser = parse_live_rate)]
+    live_rate: f64,
     /// Override the scenario's control law: `safe` (Theorem 1 with the safety layer) or
     /// `paper` (Theorem 1 exactly as printed: the paper's figures).
     #[arg(long, value_parser = generate::parse_law)]
     law: Option<formation_core::scenario::Law>,
+}
+
+/// `--live HOST:PORT`, checked.
+pub(crate) fn parse_live_addr(s: &str) -> Result<String, String> {
+    formation_record::live::parse_addr(s)
+        .map(|_| s.trim().to_string())
+        .map_err(|e| e.to_string())
+}
+
+/// `--live-rate X`, checked.
+pub(crate) fn parse_live_rate(s: &str) -> Result<f64, String> {
+    let x: f64 = s
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number (a real-time factor, 0 = off)"))?;
+    formation_record::live::check_rate(x).map_err(|e| e.to_string())
 }
 
 /// Exit status: 0 all specs held, 1 a spec was violated or the formation did not converge,
@@ -153,18 +180,46 @@ fn simulate(a: SimulateArgs) -> Result<i32> {
         }
     };
     let agents = sim::Agents::new(&s);
-    let (w, log, recorded) = match &a.record {
-        None => {
-            let (w, log) = sim::run_with(&s, agents, on_tick);
-            (w, log, None)
+    let (w, log, recorded) = if a.record.is_none() && a.live.is_none() {
+        let (w, log) = sim::run_with(&s, agents, on_tick);
+        (w, log, None)
+    } else {
+        use formation_record as rec;
+        let mut sinks: Vec<Box<dyn rec::Sink>> = Vec::new();
+        if let Some(path) = &a.record {
+            // The file holds what `simulate --record` always held (docs/recording.md): the
+            // tool topics go to the live view only.
+            let opts = rec::Options {
+                exclude_topics: rec::tools::TOPICS.iter().map(|t| t.to_string()).collect(),
+                ..rec::Options::default()
+            };
+            sinks.push(Box::new(rec::McapSink::create(path, &opts)?));
         }
-        Some(path) => {
-            use formation_record as rec;
-            let r = rec::Recorder::create(path, &rec::Options::default())?;
-            rec::sim::describe_run(&r, &s, "in_process", "lockstep")?;
-            let (w, log) = rec::sim::simulate(&s, agents, &r, on_tick)?;
-            (w, log, Some((path, r.finish()?)))
+        if let Some(addr) = &a.live {
+            let live = rec::live::LiveSink::start(addr, "formation simulate")?;
+            eprintln!(
+                "live view on ws://{} (Foxglove WebSocket protocol; docs/live.md), {}",
+                live.addr(),
+                if a.live_rate > 0.0 {
+                    format!("{} x real time", a.live_rate)
+                } else {
+                    "not paced".to_string()
+                }
+            );
+            sinks.push(Box::new(live));
         }
+        let r = rec::Recorder::new(sinks);
+        rec::sim::describe_run(&r, &s, "in_process", "lockstep")?;
+        let extras = rec::sim::Extras {
+            tools: a.live.is_some(),
+            pacer: match a.live {
+                Some(_) => Some(rec::live::Pacer::new(a.live_rate)?),
+                None => None,
+            },
+        };
+        let (w, log) = rec::sim::simulate_with(&s, agents, &r, extras, on_tick)?;
+        let stats = r.finish()?;
+        (w, log, a.record.as_ref().map(|p| (p, stats)))
     };
     bar.finish();
     let mut summary = Summary::of(

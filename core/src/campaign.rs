@@ -336,7 +336,8 @@ pub struct Aggregate {
     pub ct_converged_paired: Option<f64>,
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
+/// The median of `v` (`None` when empty; the mean of the middle two for an even count).
+pub fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
         return None;
     }

@@ -317,13 +317,15 @@ mod tests {
     }
 
     /// Central differences with step h of the potential of agent 1 in every coordinate of
-    /// every agent, compared with the analytic gradient.
+    /// every agent, compared with the analytic gradient. Returns how many coordinates were
+    /// compared: 0 outside the domain, fewer where a stencil leaves it (those are skipped),
+    /// so the callers can require that enough cases compared something ([`run_counted`]).
     fn check_gradients(
         s: &Scenario,
         xs: [Vector6<f64>; 3],
         h: f64,
         rel: f64,
-    ) -> Result<(), String> {
+    ) -> Result<usize, String> {
         let sensed: Vec<Sensed> = (1..3)
             .map(|k| Sensed {
                 params: &s.agents[k],
@@ -331,8 +333,9 @@ mod tests {
             })
             .collect();
         let Ok(ev) = evaluate(s, &s.agents[0], &xs[0], &sensed) else {
-            return Ok(()); // outside the domain: nothing to compare
+            return Ok(0); // outside the domain: nothing to compare
         };
+        let mut compared = 0;
         for (slot, (_, g)) in ev.gradients.iter().enumerate() {
             for c in 0..6 {
                 // fourth-order central stencil
@@ -356,9 +359,68 @@ mod tests {
                         g[c], ev.potential
                     ));
                 }
+                compared += 1;
             }
         }
-        Ok(())
+        Ok(compared)
+    }
+
+    /// Runs `cases` cases of `strategy` from a fixed seed (CI must not find a new case by
+    /// chance) through `check`, which returns how many gradient coordinates it compared (or
+    /// `None` to reject the case). Fails on the first failing case, and also when fewer than
+    /// `min_full` cases compared every coordinate: a property test whose inputs all fall
+    /// outside the domain would otherwise pass while comparing nothing.
+    fn run_counted<S: Strategy>(
+        name: &str,
+        seed: u8,
+        cases: u32,
+        strategy: S,
+        min_full: u32,
+        check: impl Fn(S::Value) -> Option<Result<usize, String>>,
+    ) {
+        use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
+        use std::cell::Cell;
+        let mut runner = TestRunner::new_with_rng(
+            Config {
+                cases,
+                failure_persistence: None,
+                ..Config::default()
+            },
+            TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]),
+        );
+        let (full, partial, outside, coords) =
+            (Cell::new(0), Cell::new(0), Cell::new(0), Cell::new(0));
+        let result = runner.run(&strategy, |v| match check(v) {
+            None => Err(TestCaseError::reject("assumption")),
+            Some(Err(e)) => Err(TestCaseError::fail(e)),
+            Some(Ok(n)) => {
+                coords.set(coords.get() + n);
+                // 3 slots x 6 coordinates
+                let c = match n {
+                    18 => &full,
+                    0 => &outside,
+                    _ => &partial,
+                };
+                c.set(c.get() + 1);
+                Ok(())
+            }
+        });
+        println!(
+            "{name}: {} cases compared all 18 coordinates, {} some, {} none (outside the \
+             domain); {} coordinates in all",
+            full.get(),
+            partial.get(),
+            outside.get(),
+            coords.get()
+        );
+        if let Err(e) = result {
+            panic!("{name}: {e}");
+        }
+        assert!(
+            full.get() >= min_full,
+            "{name}: only {} of {cases} cases compared every coordinate (at least {min_full} must)",
+            full.get()
+        );
     }
 
     fn state() -> impl Strategy<Value = Vector6<f64>> {
@@ -373,6 +435,93 @@ mod tests {
             .prop_map(|(a, b, c, d, e, f)| Vector6::new(a, b, c, d, e, f))
     }
 
+    #[test]
+    fn gradients_match_finite_differences() {
+        let strategy = (
+            state(),
+            state(),
+            state(),
+            prop::sample::select(vec![1.0, 2.0, 3.5]),
+        );
+        run_counted(
+            "random states",
+            1,
+            400,
+            strategy,
+            300,
+            |(x1, x2, x3, kappa)| {
+                let s = scenario(kappa);
+                // Shift agents apart so that most samples are inside the domain.
+                let xs = [
+                    x1,
+                    x2 + Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                    x3 - Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+                ];
+                Some(check_gradients(&s, xs, 1e-5, 1e-4))
+            },
+        );
+    }
+
+    /// Barrier gradients near contact: agent 2 a hair outside collision with agent 1.
+    #[test]
+    fn gradients_near_collision() {
+        let strategy = (1e-6..1e-2f64, state(), state());
+        run_counted("near contact", 2, 400, strategy, 300, |(gap, dir, x1)| {
+            let s = scenario(1.0);
+            let u: Vector3<f64> = dir.fixed_rows::<3>(0).into_owned();
+            if u.norm() <= 0.1 {
+                return None;
+            }
+            let u = u.normalize();
+            let mut x2 = x1;
+            let dist = 0.25 + 0.3 + gap;
+            x2.fixed_rows_mut::<3>(0)
+                .copy_from(&(x1.fixed_rows::<3>(0) + dist * u));
+            let x3 = x1 + Vector6::new(0.0, -1.2, 0.3, 0.0, 0.0, 0.0);
+            Some(check_gradients(&s, [x1, x2, x3], gap * 1e-3, 1e-4))
+        });
+    }
+
+    /// Around the polynomial breakpoints: agent 3 (not a formation partner) near distance
+    /// d_1 = 4 where b_13,a reaches 1, and the obstacle near distance d_1 where b_1o reaches 1.
+    #[test]
+    fn gradients_near_breakpoint() {
+        let strategy = || (-1e-3..1e-3f64, state());
+        run_counted(
+            "agent 3 at the breakpoint",
+            3,
+            400,
+            strategy(),
+            300,
+            |(off, x1)| {
+                let s = scenario(2.0);
+                let mut x3 = x1;
+                x3[0] += 4.0 + off;
+                let x2 = x1 + Vector6::new(0.0, -1.2, 0.3, 0.0, 0.0, 0.0);
+                Some(check_gradients(&s, [x1, x2, x3], 1e-5, 1e-4))
+            },
+        );
+        run_counted(
+            "the obstacle at the breakpoint",
+            4,
+            400,
+            strategy(),
+            300,
+            |(off_o, x1)| {
+                // move agent 1 (and its partner with it) to distance 4 + off_o of the obstacle
+                let s = scenario(2.0);
+                let c = s.obstacles[0].center;
+                let mut y1 = x1;
+                y1[0] = c[0] - (4.0 + off_o);
+                y1[1] = c[1];
+                y1[2] = c[2];
+                let y2 = y1 + Vector6::new(0.0, -1.2, 0.3, 0.0, 0.0, 0.0);
+                let y3 = y1 + Vector6::new(0.0, 1.5, 0.0, 0.0, 0.0, 0.0);
+                Some(check_gradients(&s, [y1, y2, y3], 1e-5, 1e-4))
+            },
+        );
+    }
+
     proptest! {
         // Fixed seed: the same cases on every run (CI must not find a new one by chance).
         #![proptest_config(ProptestConfig {
@@ -380,51 +529,6 @@ mod tests {
             rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_0001),
             ..ProptestConfig::default()
         })]
-        #[test]
-        fn gradients_match_finite_differences(
-            x1 in state(), x2 in state(), x3 in state(), kappa in prop::sample::select(vec![1.0, 2.0, 3.5])
-        ) {
-            let s = scenario(kappa);
-            // Shift agents apart so that most samples are inside the domain.
-            let xs = [x1, x2 + Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0), x3 - Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0)];
-            prop_assert!(check_gradients(&s, xs, 1e-5, 1e-4).is_ok(), "{:?}", check_gradients(&s, xs, 1e-5, 1e-4));
-        }
-
-        /// Barrier gradients near contact: agent 2 a hair outside collision with agent 1.
-        #[test]
-        fn gradients_near_collision(gap in 1e-6..1e-2f64, dir in state(), x1 in state()) {
-            let s = scenario(1.0);
-            let u: Vector3<f64> = dir.fixed_rows::<3>(0).into_owned();
-            prop_assume!(u.norm() > 0.1);
-            let u = u.normalize();
-            let mut x2 = x1;
-            let dist = 0.25 + 0.3 + gap;
-            x2.fixed_rows_mut::<3>(0).copy_from(&(x1.fixed_rows::<3>(0) + dist * u));
-            let x3 = x1 + Vector6::new(0.0, -1.2, 0.3, 0.0, 0.0, 0.0);
-            let h = gap * 1e-3;
-            prop_assert!(check_gradients(&s, [x1, x2, x3], h, 1e-4).is_ok(), "{:?}", check_gradients(&s, [x1, x2, x3], h, 1e-4));
-        }
-
-        /// Around the polynomial breakpoints: agent 3 (not a formation partner) near distance
-        /// d_1 = 4 where b_13,a reaches 1, and the obstacle near distance d_1 where b_1o reaches 1.
-        #[test]
-        fn gradients_near_breakpoint(off in -1e-3..1e-3f64, off_o in -1e-3..1e-3f64, x1 in state()) {
-            let s = scenario(2.0);
-            let mut x3 = x1;
-            x3[0] += 4.0 + off;
-            let x2 = x1 + Vector6::new(0.0, -1.2, 0.3, 0.0, 0.0, 0.0);
-            prop_assert!(check_gradients(&s, [x1, x2, x3], 1e-5, 1e-4).is_ok(), "{:?}", check_gradients(&s, [x1, x2, x3], 1e-5, 1e-4));
-            // the obstacle's breakpoint: move agent 1 (and its partner with it) to distance 4 + off_o
-            let c = s.obstacles[0].center;
-            let mut y1 = x1;
-            y1[0] = c[0] - (4.0 + off_o);
-            y1[1] = c[1];
-            y1[2] = c[2];
-            let y2 = y1 + Vector6::new(0.0, -1.2, 0.3, 0.0, 0.0, 0.0);
-            let y3 = y1 + Vector6::new(0.0, 1.5, 0.0, 0.0, 0.0, 0.0);
-            prop_assert!(check_gradients(&s, [y1, y2, y3], 1e-5, 1e-4).is_ok(), "{:?}", check_gradients(&s, [y1, y2, y3], 1e-5, 1e-4));
-        }
-
         /// The barrier b is C^2: value, slope and curvature continuous at 0+ and at c.
         #[test]
         fn barrier_is_c2_at_breakpoint(c in 0.1..50.0f64) {
@@ -455,6 +559,59 @@ mod tests {
             let b = barrier(k as f64 * 0.02, 2.0).0;
             assert!(b > last);
             last = b;
+        }
+    }
+
+    /// Absolute values at one configuration against the formulas of the paper and DESIGN.md,
+    /// evaluated by hand (the numbers below were computed on paper-and-calculator from the
+    /// formulas in the comments, not from this module). Agent 1 (r = 0.5, d = 4) at
+    /// p = (2, 0, 0), q = (0, 0.3, 0); its partner 2 (r = 0.5) at the origin, at rest, with
+    /// x_12,des = (1.5, 0, 0, 0, 0, 0); one obstacle of radius 1 at (2, 3, 0); r_w = 10.
+    #[test]
+    fn gamma_beta_and_the_potential_equal_the_formulas_by_hand() {
+        let mut s = scenario(1.0);
+        s.agents[0].radius = 0.5;
+        s.agents[1].radius = 0.5;
+        s.edges[0].x_des = Vector6::new(1.5, 0.0, 0.0, 0.0, 0.0, 0.0);
+        s.obstacles = vec![Obstacle {
+            center: Vector3::new(2.0, 3.0, 0.0),
+            radius: 1.0,
+        }];
+        let x1 = Vector6::new(2.0, 0.0, 0.0, 0.0, 0.3, 0.0);
+        let sensed = [Sensed {
+            params: &s.agents[1],
+            x: Vector6::zeros(),
+        }];
+        // gamma = ||x1 - x2 - x_des||^2 = 0.5^2 + 0.3^2 = 0.34.
+        // beta = product of, with b(s) = 1 - (1 - s/c)^3:
+        //   connectivity 1-2:  b(d^2 - |p12|^2, d^2 - (r1+r2)^2) = b(12, 15) = 1 - 0.2^3 = 0.992
+        //   workspace:         (1 - |p1|^2 / (r_w - r1)^2)^2 = (1 - 4/90.25)^2 = 0.913321720981
+        //   singularity:       cos^2(0.3) = 0.912667807455
+        //   collision 1-2:     b(|p12|^2 - (r1+r2)^2, d^2 - (r1+r2)^2) = b(3, 15) = 1 - 0.8^3 = 0.488
+        //   obstacle:          b(|p1-po|^2 - (r1+ro)^2, d^2 - (r1+ro)^2) = b(6.75, 13.75)
+        //                      = 1 - (7/13.75)^3 = 0.868057099925
+        //   beta = 0.350280778283
+        // kappa = 1: varphi = gamma / (gamma + beta) = 0.492553190958, P = 1 / (1 - varphi)
+        //   = 1 + gamma / beta = 1.970649893114;
+        // kappa = 2: varphi = gamma / (gamma^2 + beta)^(1/2) = 0.498128649854, P = 1.992542510564.
+        for (kappa, varphi, potential) in [
+            (1.0, 0.492553190958, 1.970649893114),
+            (2.0, 0.498128649854, 1.992542510564),
+        ] {
+            s.kappa = kappa;
+            let ev = evaluate(&s, &s.agents[0], &x1, &sensed).unwrap();
+            assert!((ev.gamma - 0.34).abs() < 1e-12, "gamma {}", ev.gamma);
+            assert!((ev.beta - 0.350280778283).abs() < 1e-11, "beta {}", ev.beta);
+            assert!(
+                (ev.varphi - varphi).abs() < 1e-11,
+                "kappa {kappa}: varphi {}",
+                ev.varphi
+            );
+            assert!(
+                (ev.potential - potential).abs() < 1e-11,
+                "kappa {kappa}: P {}",
+                ev.potential
+            );
         }
     }
 

@@ -206,7 +206,13 @@ fn build(w: &World, meta: RunMeta) -> Summary {
     let s = w.scenario();
     let errors = w.edge_errors();
     let settling = w.settling_times();
-    let max_final_error = errors.iter().cloned().fold(0.0, f64::max);
+    // `f64::max` skips NaN: an edge that diverged makes the maximum NaN (null in
+    // summary.json), never the largest of the edges that stayed finite.
+    let max_final_error = if errors.iter().any(|e| e.is_nan()) {
+        f64::NAN
+    } else {
+        errors.iter().cloned().fold(0.0, f64::max)
+    };
     let formation_held = errors.iter().all(|e| *e < s.tolerance);
     let mon = w.monitor();
     let margin_spec = |spec: Spec| {

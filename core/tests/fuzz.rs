@@ -809,3 +809,53 @@ fn nesting_depth_parse_time() {
         }
     }
 }
+
+/// Every hand-made hostile document has a stated outcome, not only "no panic": what the row of
+/// docs/faults.md (rows 39-43) says happens to it.
+#[test]
+fn each_adversarial_document_has_its_expected_outcome() {
+    use Outcome::*;
+    let seeds = seeds();
+    let paper = &seeds.iter().find(|(n, _)| n == "paper.yaml").unwrap().1;
+    let got: Vec<(String, Result<Outcome, String>)> = adversarial(paper)
+        .into_iter()
+        .map(|(name, text)| (name, check(&text)))
+        .collect();
+    // Parse errors name a line or a field; WholeDocument ones are about the document as a
+    // whole (its root is not a mapping, several documents), the known weakness of row 40.
+    let expected = [
+        ("empty", ParseError),
+        ("only a comment", ParseError),
+        ("null", WholeDocument),
+        ("a number", WholeDocument),
+        ("a list", WholeDocument),
+        ("a string", WholeDocument),
+        ("NUL bytes", WholeDocument),
+        ("BOM then paper", Accepted),
+        ("two documents", WholeDocument),
+        ("document end marker", Accepted),
+        ("duplicate key", ParseError),
+        ("tagged root", Accepted),
+        ("merge key", ParseError),
+        ("deep sequence", ParseError),
+        ("deep mapping", ParseError),
+        ("deep block nesting", ParseError),
+        ("megabyte scalar", ParseError),
+        ("megabyte of newlines", ParseError),
+        ("CRLF line ends", Accepted),
+        ("tabs for indentation", ParseError),
+        ("undefined alias", ParseError),
+        ("alias bomb", ParseError),
+        ("alias bomb inside a scenario", ParseError),
+        ("2000 agents in a chain", Accepted),
+    ];
+    assert_eq!(
+        got.len(),
+        expected.len(),
+        "a document without an expected outcome"
+    );
+    for ((name, o), (want_name, want)) in got.iter().zip(expected) {
+        assert_eq!(name, want_name);
+        assert_eq!(o.as_ref(), Ok(&want), "adversarial `{name}`");
+    }
+}

@@ -180,8 +180,16 @@ fn crossing_agents_exchange_sides_and_need_the_barrier() {
 }
 
 /// The example as printed is infeasible: gamma stalls on agents 2-4 and the run says so.
+///
+/// The reference is the least-squares floor, from DESIGN.md section 2 alone: the roll offsets
+/// around the cycle 2-3-4 sum to r = pi/4 instead of 0, so for any configuration the roll
+/// errors e23 + e34 + e42 of the three cycle edges sum to r (the states cancel around a cycle),
+/// and the sum of their squares is at least 3 (r/3)^2 = 3 (pi/12)^2 = 0.2056, reached with
+/// every roll error r/3. Each of agents 2, 3, 4 has two cycle edges, so at that point
+/// gamma_i = 2 (pi/12)^2 = 0.1371.
 #[test]
 fn paper_as_printed_stalls_and_is_reported() {
+    use std::f64::consts::PI;
     let (_, sum) = run(&load("paper_as_printed"));
     assert!(!sum.all_specs_held && !sum.specs.formation.held);
     assert_eq!(
@@ -189,10 +197,31 @@ fn paper_as_printed_stalls_and_is_reported() {
         "{}",
         sum.convergence.message
     );
+    let floor = 3.0 * (PI / 12.0).powi(2);
+    let cycle: f64 = sum
+        .edges
+        .iter()
+        .filter(|e| e.i != 1 && e.j != 1)
+        .map(|e| e.final_error * e.final_error)
+        .sum();
+    assert_eq!(sum.edges.iter().filter(|e| e.i != 1 && e.j != 1).count(), 3);
+    // A hard bound (no configuration does better; the error norm includes positions, which
+    // only add), and the run ends near the least-squares point: measured 0.2118 (3.0% above).
+    assert!(
+        cycle >= floor - 1e-12,
+        "cycle errors^2 {cycle} below the floor {floor}"
+    );
+    assert!(
+        cycle < 1.05 * floor,
+        "cycle errors^2 {cycle}, floor {floor}"
+    );
+    let per_agent = 2.0 * (PI / 12.0).powi(2);
     for a in sum.agents.iter().filter(|a| a.id != 1) {
+        // measured 0.146, 0.156, 0.123 (the gradient flow of the potentials does not split
+        // the residual evenly between the agents)
         assert!(
-            a.final_gamma > 0.05 && a.final_gamma < 0.3,
-            "agent {} gamma {}",
+            (a.final_gamma - per_agent).abs() < 0.15 * per_agent,
+            "agent {} gamma {} vs the least-squares {per_agent}",
             a.id,
             a.final_gamma
         );
@@ -207,4 +236,23 @@ fn in_process_runs_are_deterministic() {
     let b = sim::run(&s, |_| {}).trajectory_csv();
     assert_eq!(a, b);
     assert_eq!(a.lines().count(), 3002, "header + 3000 ticks + final state");
+}
+
+/// A run that diverges (generated seed 6 under the printed law: the states become NaN within
+/// the first ticks, found by the independent checker, docs/checker.md) reports its formation
+/// error as NaN (null in summary.json), not the largest of the edges that stayed finite.
+#[test]
+fn a_diverged_edge_makes_the_formation_error_nan_not_the_finite_maximum() {
+    let mut s = formation_core::generate::random(&Default::default(), 6).unwrap();
+    s.law = Law::Paper;
+    s.t_final = 0.5;
+    let (_, sum) = run(&s);
+    let nan_edges = sum.edges.iter().filter(|e| e.final_error.is_nan()).count();
+    assert!(
+        nan_edges > 0 && nan_edges < sum.edges.len(),
+        "seed 6 no longer diverges on some edges only: {:?}",
+        sum.edges.iter().map(|e| e.final_error).collect::<Vec<_>>()
+    );
+    assert!(sum.specs.formation.max_final_error.is_nan());
+    assert!(!sum.specs.formation.held && !sum.all_specs_held);
 }

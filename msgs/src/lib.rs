@@ -19,6 +19,7 @@
 use serde::{de::DeserializeOwned, Serialize};
 
 pub mod schema;
+pub mod type_hash;
 
 /// A message type with its ROS 2 name (`PACKAGE/msg/NAME`).
 pub trait RosMessage:

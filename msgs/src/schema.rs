@@ -7,9 +7,13 @@
 //! `msg/*.msg` files, so the Rust types and the `.msg` files cannot drift apart.
 //!
 //! A sequence field needs at least one element in the value given, so that its element type
-//! can be seen.
+//! can be seen. [`layouts`] gives the same lists without a value, read off the type's
+//! `Deserialize` impl instead, for the type and every message nested in it (the type hashes of
+//! [`crate::type_hash`] need all of them).
 
+use serde::de::{self, DeserializeOwned, DeserializeSeed, Visitor};
 use serde::ser::{self, Impossible, Serialize};
+use std::cell::RefCell;
 use std::fmt;
 
 /// Why a value could not be described.
@@ -23,6 +27,11 @@ impl fmt::Display for SchemaError {
 }
 impl std::error::Error for SchemaError {}
 impl ser::Error for SchemaError {
+    fn custom<T: fmt::Display>(msg: T) -> Self {
+        SchemaError(msg.to_string())
+    }
+}
+impl de::Error for SchemaError {
     fn custom<T: fmt::Display>(msg: T) -> Self {
         SchemaError(msg.to_string())
     }
@@ -370,9 +379,302 @@ impl ser::Serializer for TypeNamer {
     }
 }
 
+/// One struct type's field list, as [`fields`] gives it: `name` is the Rust struct name
+/// (the ROS message name; a service part is `<Service>Request` / `<Service>Response`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Layout {
+    /// The Rust struct name.
+    pub name: &'static str,
+    /// `(ros_type, field_name)` in wire order.
+    pub fields: Vec<(String, String)>,
+}
+
+/// The layout of `T` and of every struct type nested in it, each once, `T` first, then in
+/// the order they first appear. Read off `T`'s `Deserialize` impl by deserializing a value
+/// from nothing (zeros, empty strings, one element per sequence), so no value is needed and
+/// sequences show their element type.
+pub fn layouts<T: DeserializeOwned>() -> Result<Vec<Layout>, SchemaError> {
+    let found = RefCell::new(Vec::new());
+    let ty = RefCell::new(None);
+    T::deserialize(Describer {
+        found: &found,
+        ty: &ty,
+    })?;
+    if ty.borrow().is_none() {
+        return unsupported("a type that deserializes from nothing");
+    }
+    let found = found.into_inner();
+    if found.is_empty() {
+        return unsupported("a top-level non-struct value");
+    }
+    Ok(found)
+}
+
+/// Deserializes a zero value of any wire type, writing the ROS type it asked for into `ty`
+/// and the layout of every struct it meets into `found`.
+#[derive(Clone, Copy)]
+struct Describer<'a> {
+    found: &'a RefCell<Vec<Layout>>,
+    ty: &'a RefCell<Option<String>>,
+}
+
+impl Describer<'_> {
+    fn set(&self, t: impl Into<String>) {
+        *self.ty.borrow_mut() = Some(t.into());
+    }
+}
+
+/// The elements of a fixed array (`len`) or a one-element sequence: every element is
+/// described, the first one's type names the element type.
+struct Elements<'a> {
+    found: &'a RefCell<Vec<Layout>>,
+    left: usize,
+    elem: &'a RefCell<Option<String>>,
+}
+
+impl<'de> de::SeqAccess<'de> for Elements<'_> {
+    type Error = SchemaError;
+    fn next_element_seed<S: DeserializeSeed<'de>>(
+        &mut self,
+        seed: S,
+    ) -> Result<Option<S::Value>, SchemaError> {
+        if self.left == 0 {
+            return Ok(None);
+        }
+        self.left -= 1;
+        let slot = RefCell::new(None);
+        let v = seed.deserialize(Describer {
+            found: self.found,
+            ty: &slot,
+        })?;
+        let t = slot.into_inner();
+        let mut elem = self.elem.borrow_mut();
+        match (&*elem, t) {
+            (_, None) => return unsupported("an element of no type"),
+            (None, Some(t)) => *elem = Some(t),
+            (Some(a), Some(b)) if *a != b => {
+                return Err(SchemaError(format!("mixed element types {a} and {b}")))
+            }
+            _ => {}
+        }
+        Ok(Some(v))
+    }
+}
+
+/// The fields of a struct, in order, each described into `fields`.
+struct StructFields<'a> {
+    found: &'a RefCell<Vec<Layout>>,
+    names: std::slice::Iter<'static, &'static str>,
+    fields: Vec<(String, String)>,
+}
+
+impl<'de> de::SeqAccess<'de> for StructFields<'_> {
+    type Error = SchemaError;
+    fn next_element_seed<S: DeserializeSeed<'de>>(
+        &mut self,
+        seed: S,
+    ) -> Result<Option<S::Value>, SchemaError> {
+        let Some(name) = self.names.next() else {
+            return Ok(None);
+        };
+        let slot = RefCell::new(None);
+        let v = seed.deserialize(Describer {
+            found: self.found,
+            ty: &slot,
+        })?;
+        let Some(t) = slot.into_inner() else {
+            return Err(SchemaError(format!("field {name}: no type")));
+        };
+        self.fields.push((t, name.to_string()));
+        Ok(Some(v))
+    }
+}
+
+macro_rules! zero {
+    ($($f:ident => $visit:ident($v:expr), $name:literal;)*) => {
+        $(fn $f<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, SchemaError> {
+            self.set($name);
+            visitor.$visit($v)
+        })*
+    };
+}
+
+macro_rules! refuse {
+    ($($f:ident: $what:literal),* $(,)?) => {
+        $(fn $f<V: Visitor<'de>>(self, _visitor: V) -> Result<V::Value, SchemaError> {
+            unsupported($what)
+        })*
+    };
+}
+
+impl<'de> de::Deserializer<'de> for Describer<'_> {
+    type Error = SchemaError;
+
+    zero! {
+        deserialize_bool => visit_bool(false), "bool";
+        deserialize_i8 => visit_i8(0), "int8";
+        deserialize_i16 => visit_i16(0), "int16";
+        deserialize_i32 => visit_i32(0), "int32";
+        deserialize_i64 => visit_i64(0), "int64";
+        deserialize_u8 => visit_u8(0), "uint8";
+        deserialize_u16 => visit_u16(0), "uint16";
+        deserialize_u32 => visit_u32(0), "uint32";
+        deserialize_u64 => visit_u64(0), "uint64";
+        deserialize_f32 => visit_f32(0.0), "float32";
+        deserialize_f64 => visit_f64(0.0), "float64";
+        deserialize_str => visit_str(""), "string";
+        deserialize_string => visit_str(""), "string";
+        deserialize_bytes => visit_bytes(&[]), "uint8[]";
+        deserialize_byte_buf => visit_bytes(&[]), "uint8[]";
+    }
+
+    refuse! {
+        deserialize_any: "a self-describing value",
+        deserialize_char: "char",
+        deserialize_option: "Option",
+        deserialize_unit: "()",
+        deserialize_map: "a map",
+        deserialize_identifier: "an identifier",
+        deserialize_ignored_any: "an ignored value",
+    }
+
+    fn deserialize_unit_struct<V: Visitor<'de>>(
+        self,
+        name: &'static str,
+        visitor: V,
+    ) -> Result<V::Value, SchemaError> {
+        self.set(name);
+        visitor.visit_unit()
+    }
+
+    fn deserialize_newtype_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        visitor: V,
+    ) -> Result<V::Value, SchemaError> {
+        visitor.visit_newtype_struct(self)
+    }
+
+    fn deserialize_seq<V: Visitor<'de>>(self, visitor: V) -> Result<V::Value, SchemaError> {
+        let elem = RefCell::new(None);
+        let v = visitor.visit_seq(Elements {
+            found: self.found,
+            left: 1,
+            elem: &elem,
+        })?;
+        match elem.into_inner() {
+            Some(t) => self.set(format!("{t}[]")),
+            None => return unsupported("a sequence that reads no element"),
+        }
+        Ok(v)
+    }
+
+    fn deserialize_tuple<V: Visitor<'de>>(
+        self,
+        len: usize,
+        visitor: V,
+    ) -> Result<V::Value, SchemaError> {
+        let elem = RefCell::new(None);
+        let v = visitor.visit_seq(Elements {
+            found: self.found,
+            left: len,
+            elem: &elem,
+        })?;
+        match elem.into_inner() {
+            Some(t) => self.set(format!("{t}[{len}]")),
+            None => return unsupported("an empty array"),
+        }
+        Ok(v)
+    }
+
+    fn deserialize_tuple_struct<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        _len: usize,
+        _visitor: V,
+    ) -> Result<V::Value, SchemaError> {
+        unsupported("a tuple struct")
+    }
+
+    fn deserialize_struct<V: Visitor<'de>>(
+        self,
+        name: &'static str,
+        names: &'static [&'static str],
+        visitor: V,
+    ) -> Result<V::Value, SchemaError> {
+        // Parents before children: claim the slot first, fill it after the fields.
+        let slot = {
+            let mut found = self.found.borrow_mut();
+            if found.iter().any(|l| l.name == name) {
+                None
+            } else {
+                found.push(Layout {
+                    name,
+                    fields: Vec::new(),
+                });
+                Some(found.len() - 1)
+            }
+        };
+        let mut access = StructFields {
+            found: self.found,
+            names: names.iter(),
+            fields: Vec::new(),
+        };
+        let v = visitor.visit_seq(&mut access)?;
+        if let Some(i) = slot {
+            if let Some(l) = self.found.borrow_mut().get_mut(i) {
+                l.fields = std::mem::take(&mut access.fields);
+            }
+        }
+        self.set(name);
+        Ok(v)
+    }
+
+    fn deserialize_enum<V: Visitor<'de>>(
+        self,
+        _name: &'static str,
+        _variants: &'static [&'static str],
+        _visitor: V,
+    ) -> Result<V::Value, SchemaError> {
+        unsupported("an enum")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::msg_fields;
+
+    /// [`super::layouts`] reads the same lists as [`super::fields`], without a value, and
+    /// every nested struct, parents first.
+    #[test]
+    fn layouts_agree_with_fields_and_need_no_value() {
+        use crate::formation_msgs::{GradientTerm, GradientTerms};
+        use crate::rcl_interfaces::ParameterValue;
+        let l = super::layouts::<GradientTerms>().unwrap();
+        let names: Vec<&str> = l.iter().map(|l| l.name).collect();
+        assert_eq!(names, ["GradientTerms", "Header", "Time", "GradientTerm"]);
+        let sample = GradientTerms {
+            terms: vec![GradientTerm::default()],
+            ..Default::default()
+        };
+        assert_eq!(l[0].fields, super::fields(&sample).unwrap());
+        assert_eq!(
+            l[3].fields,
+            super::fields(&GradientTerm::default()).unwrap()
+        );
+        let value = ParameterValue {
+            byte_array_value: vec![0],
+            bool_array_value: vec![false],
+            integer_array_value: vec![0],
+            double_array_value: vec![0.0],
+            string_array_value: vec![String::new()],
+            ..Default::default()
+        };
+        let l = super::layouts::<ParameterValue>().unwrap();
+        assert_eq!(l[0].fields, super::fields(&value).unwrap());
+        assert!(super::layouts::<u32>().is_err());
+        assert!(super::layouts::<Option<GradientTerm>>().is_err());
+    }
 
     #[test]
     fn msg_text_fields_skip_comments_constants_and_packages() {

@@ -17,6 +17,10 @@
 //! * A metadata record `formation` (scenario, mode, clock, control period, ticks, agents) and
 //!   the scenario as an attachment `scenario.yaml`.
 //!
+//! The [`Recorder`] encodes each message once and hands it to its [`Sink`]s: the MCAP file
+//! ([`McapSink`]) and the live view ([`live::LiveSink`], the Foxglove WebSocket protocol), so
+//! the channel list is defined once and `--record` and `--live` carry the same stream.
+//!
 //! [`sim::simulate`] runs the in-process simulator and records the message stream the
 //! distributed run puts on the wire; [`node::WorldRecorder`] is the recorder of `world_node`.
 
@@ -25,16 +29,18 @@ use byteorder::LittleEndian;
 use formation_msgs::builtin_interfaces::Time;
 use formation_msgs::RosMessage;
 use ros_shell::ros2_client::dds::rustdds::cdr_encoding;
-use std::borrow::Cow;
 use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+pub mod live;
+pub mod mcap_sink;
 pub mod node;
 pub mod schema;
 pub mod sim;
+pub mod tools;
+
+pub use mcap_sink::McapSink;
 
 pub use mcap;
 
@@ -88,6 +94,8 @@ pub struct Options {
     pub chunk_size: u64,
     /// Messages are held back this long (in simulation time) to be written in log-time order.
     pub reorder_window_ns: u64,
+    /// Topics this file does not hold (their messages go to the other sinks only).
+    pub exclude_topics: Vec<String>,
 }
 
 impl Default for Options {
@@ -96,11 +104,12 @@ impl Default for Options {
             compression: Compression::Zstd,
             chunk_size: 1024 * 1024,
             reorder_window_ns: 0,
+            exclude_topics: Vec::new(),
         }
     }
 }
 
-/// What a finished recording holds.
+/// What a finished recording holds (or what a live view sent).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Stats {
     pub messages: u64,
@@ -109,7 +118,7 @@ pub struct Stats {
     /// Messages that arrived after the reorder window had passed their time (written out of
     /// log-time order).
     pub late: u64,
-    /// File size [bytes].
+    /// File size [bytes] (0 for a live view).
     pub bytes: u64,
 }
 
@@ -129,84 +138,130 @@ impl std::fmt::Display for Stats {
     }
 }
 
+/// A channel of the recording, as every sink sees it: one topic, one type, its schema.
+#[derive(Debug, Clone)]
+pub struct ChannelInfo {
+    /// The recorder's id of the channel (0, 1, ... in order of creation).
+    pub id: u16,
+    pub topic: String,
+    /// `package/msg/Type`.
+    pub type_name: String,
+    /// The complete `ros2msg` definition ([`schema::full_text`]).
+    pub schema: std::sync::Arc<str>,
+}
+
+/// Where the recorded message stream goes: an MCAP file ([`McapSink`]), a live view
+/// ([`live::LiveSink`]). The [`Recorder`] keeps the one channel list and encodes each message
+/// once; every sink gets the same channels and the same bytes.
+pub trait Sink {
+    /// For log lines: the file, or the address served.
+    fn describe(&self) -> String;
+    /// Whether this sink carries `topic` at all (asked once, when its channel is created).
+    fn accepts(&self, _topic: &str) -> bool {
+        true
+    }
+    /// A new channel (only channels the sink accepts).
+    fn add_channel(&mut self, ch: &ChannelInfo) -> Result<()>;
+    /// Whether the sink needs the bytes of a message on `ch` now (a live view without a
+    /// subscriber does not: the message is then not even encoded).
+    fn wants(&self, _ch: &ChannelInfo) -> bool {
+        true
+    }
+    /// One message: `data` is the CDR encapsulation header and the CDR bytes; `log_time` its
+    /// simulation time [ns].
+    fn message(
+        &mut self,
+        ch: &ChannelInfo,
+        sequence: u32,
+        log_time: u64,
+        data: &[u8],
+    ) -> Result<()>;
+    /// Simulation time has reached `now` [ns].
+    fn advance(&mut self, _now: u64) -> Result<()> {
+        Ok(())
+    }
+    /// A metadata record (MCAP only).
+    fn metadata(&mut self, _name: &str, _entries: &BTreeMap<String, String>) -> Result<()> {
+        Ok(())
+    }
+    /// An attachment (MCAP only).
+    fn attach(&mut self, _name: &str, _media_type: &str, _data: &[u8]) -> Result<()> {
+        Ok(())
+    }
+    /// Writes what is held back and closes; what the sink carried.
+    fn finish(&mut self) -> Result<Stats>;
+}
+
 struct Channel {
-    id: u16,
-    type_name: String,
+    info: ChannelInfo,
     sequence: u32,
+    /// Indexes (into `Inner::sinks`) of the sinks that carry this channel.
+    sinks: Vec<usize>,
 }
 
 struct Inner {
-    writer: Option<mcap::Writer<BufWriter<File>>>,
-    schemas: HashMap<String, u16>,
+    sinks: Vec<Box<dyn Sink>>,
+    schemas: HashMap<String, std::sync::Arc<str>>,
     channels: HashMap<String, Channel>,
-    /// (log time, arrival order) -> (channel, sequence, bytes)
-    pending: BTreeMap<(u64, u64), (u16, u32, Vec<u8>)>,
-    arrivals: u64,
-    /// Everything at or before this log time has been written.
-    written_until: Option<u64>,
-    stats: Stats,
     /// The first error; the recorder stops writing after it.
     error: Option<String>,
+    finished: bool,
 }
 
-/// An MCAP file being written. Single-threaded; every method takes `&self` so that a node can
-/// record from wherever it publishes.
+/// The message stream of a run, encoded once and fanned out to its sinks (an MCAP file, a
+/// live view, or both). Single-threaded; every method takes `&self` so that a node can record
+/// from wherever it publishes.
 ///
-/// Dropping an unfinished recorder finishes the file (an interrupted run still leaves a valid
-/// recording); [`Recorder::finish`] does the same and reports errors.
+/// Dropping an unfinished recorder finishes every sink (an interrupted run still leaves a
+/// valid file); [`Recorder::finish`] does the same and reports errors.
 pub struct Recorder {
     inner: RefCell<Inner>,
-    path: PathBuf,
-    window: u64,
+    what: String,
 }
 
 impl Recorder {
-    /// Creates (truncates) `path`; its folder is created if missing.
+    /// An MCAP file only: creates (truncates) `path`; its folder is created if missing.
     pub fn create(path: &Path, opts: &Options) -> Result<Recorder> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create folder {}", dir.display()))?;
-        }
-        let file = File::create(path)
-            .with_context(|| format!("cannot create recording {}", path.display()))?;
-        let compression = match opts.compression {
-            Compression::Zstd => Some(mcap::Compression::Zstd),
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
-            Compression::None => None,
-        };
-        let writer = mcap::WriteOptions::new()
-            .profile(PROFILE)
-            .library(format!("formation_record {}", env!("CARGO_PKG_VERSION")))
-            .compression(compression)
-            .chunk_size(Some(opts.chunk_size))
-            // Compress on the recording thread: a compression pool would compete with the
-            // node processes for the machine's cores.
-            .compression_threads(0)
-            .create(BufWriter::with_capacity(1 << 20, file))
-            .with_context(|| format!("cannot start MCAP file {}", path.display()))?;
-        Ok(Recorder {
-            inner: RefCell::new(Inner {
-                writer: Some(writer),
-                schemas: HashMap::new(),
-                channels: HashMap::new(),
-                pending: BTreeMap::new(),
-                arrivals: 0,
-                written_until: None,
-                stats: Stats::default(),
-                error: None,
-            }),
-            path: path.to_path_buf(),
-            window: opts.reorder_window_ns,
-        })
+        Ok(Recorder::new(vec![Box::new(McapSink::create(path, opts)?)]))
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// A recorder writing to `sinks` (the first one's [`Stats`] are what
+    /// [`Recorder::finish`] returns).
+    pub fn new(sinks: Vec<Box<dyn Sink>>) -> Recorder {
+        let what = sinks
+            .iter()
+            .map(|s| s.describe())
+            .collect::<Vec<_>>()
+            .join(" and ");
+        Recorder {
+            inner: RefCell::new(Inner {
+                sinks,
+                schemas: HashMap::new(),
+                channels: HashMap::new(),
+                error: None,
+                finished: false,
+            }),
+            what,
+        }
+    }
+
+    /// Where the stream goes (for log lines).
+    pub fn describe(&self) -> &str {
+        &self.what
     }
 
     /// The first error, if writing failed (the recorder then writes nothing more).
     pub fn error(&self) -> Option<String> {
         self.inner.borrow().error.clone()
+    }
+
+    /// Whether some sink carries `topic` (a caller may skip building a message nobody takes).
+    pub fn takes(&self, topic: &str) -> bool {
+        let inner = self.inner.borrow();
+        match inner.channels.get(topic) {
+            Some(c) => !c.sinks.is_empty(),
+            None => inner.sinks.iter().any(|s| s.accepts(topic)),
+        }
     }
 
     /// Records `msg` on `topic` at simulation time `stamp`. The first message of a topic
@@ -228,8 +283,8 @@ impl Recorder {
             let mut inner = self.inner.borrow_mut();
             if inner.error.is_none() {
                 log::error!(
-                    "recording {}: {e:#}; nothing more is recorded",
-                    self.path.display()
+                    "recording to {}: {e:#}; nothing more is recorded",
+                    self.what
                 );
                 inner.error = Some(format!("{e:#}"));
             }
@@ -238,192 +293,152 @@ impl Recorder {
     }
 
     fn try_write<M: RosMessage>(&self, topic: &str, msg: &M, log_time: u64) -> Result<()> {
-        let mut inner = self.inner.borrow_mut();
+        let mut guard = self.inner.borrow_mut();
+        let inner = &mut *guard;
         if let Some(e) = &inner.error {
             return Err(anyhow!("an earlier error: {e}"));
         }
-        let data = encode(msg)?;
-        let type_name = M::ros_type_name();
-        let (channel_id, sequence) = inner.channel(topic, &type_name)?;
-        inner.stats.messages += 1;
-        inner
-            .stats
-            .topics
-            .entry(topic.to_string())
-            .or_insert_with(|| (type_name, 0))
-            .1 += 1;
-        if inner.written_until.is_some_and(|t| log_time < t) {
-            inner.stats.late += 1;
-            return inner.write_now(channel_id, sequence, log_time, &data);
+        if inner.finished {
+            return Err(anyhow!("finished"));
         }
-        let order = inner.arrivals;
-        inner.arrivals += 1;
-        inner
-            .pending
-            .insert((log_time, order), (channel_id, sequence, data));
-        if self.window == 0 {
-            inner.flush_through(log_time)?;
+        let type_name = M::ros_type_name();
+        if !inner.channels.contains_key(topic) {
+            inner.add_channel(topic, &type_name)?;
+        }
+        let Inner {
+            sinks, channels, ..
+        } = inner;
+        let Some(c) = channels.get_mut(topic) else {
+            return Err(anyhow!("channel {topic} missing"));
+        };
+        if c.info.type_name != type_name {
+            return Err(anyhow!(
+                "topic {topic} is recorded as {} and cannot also carry {type_name}",
+                c.info.type_name
+            ));
+        }
+        let sequence = c.sequence;
+        c.sequence = c.sequence.wrapping_add(1);
+        if !c.sinks.iter().any(|&i| sinks[i].wants(&c.info)) {
+            return Ok(());
+        }
+        let data = encode(msg)?;
+        for &i in &c.sinks {
+            if sinks[i].wants(&c.info) {
+                sinks[i].message(&c.info, sequence, log_time, &data)?;
+            }
         }
         Ok(())
     }
 
-    /// Simulation time has reached `now`: writes every held message older than the reorder
-    /// window.
+    /// Simulation time has reached `now`: the file writes every held message older than the
+    /// reorder window, a live view tells its clients the time.
     pub fn advance(&self, now: Time) -> Result<()> {
-        let until = nanos(now).checked_sub(self.window);
-        let r = match until {
-            Some(t) if self.inner.borrow().error.is_none() => {
-                self.inner.borrow_mut().flush_through(t)
+        let r = (|| {
+            let mut inner = self.inner.borrow_mut();
+            if inner.error.is_some() || inner.finished {
+                return Ok(());
             }
-            _ => Ok(()),
-        };
+            let t = nanos(now);
+            inner.sinks.iter_mut().try_for_each(|s| s.advance(t))
+        })();
         self.keep(r)
     }
 
     /// A metadata record (`name`, string map), e.g. the run's provenance.
     pub fn metadata(&self, name: &str, entries: &BTreeMap<String, String>) -> Result<()> {
-        let r = (|| {
-            let mut inner = self.inner.borrow_mut();
-            let w = inner.writer.as_mut().ok_or_else(|| anyhow!("finished"))?;
-            w.write_metadata(&mcap::records::Metadata {
-                name: name.to_string(),
-                metadata: entries.clone(),
-            })
-            .map_err(|e| anyhow!("metadata {name}: {e}"))
-        })();
+        let r = self
+            .inner
+            .borrow_mut()
+            .sinks
+            .iter_mut()
+            .try_for_each(|s| s.metadata(name, entries));
         self.keep(r)
     }
 
     /// An attachment (e.g. the scenario file).
     pub fn attach(&self, name: &str, media_type: &str, data: &[u8]) -> Result<()> {
-        let r = (|| {
-            let mut inner = self.inner.borrow_mut();
-            let w = inner.writer.as_mut().ok_or_else(|| anyhow!("finished"))?;
-            w.attach(&mcap::Attachment {
-                log_time: 0,
-                create_time: 0,
-                name: name.to_string(),
-                media_type: media_type.to_string(),
-                data: Cow::Borrowed(data),
-            })
-            .map_err(|e| anyhow!("attachment {name}: {e}"))
-        })();
+        let r = self
+            .inner
+            .borrow_mut()
+            .sinks
+            .iter_mut()
+            .try_for_each(|s| s.attach(name, media_type, data));
         self.keep(r)
     }
 
-    /// Writes everything held back and the summary section; returns what the file holds.
+    /// Finishes every sink; returns what the first one holds (the file's [`Stats`] when the
+    /// first sink is an MCAP file).
     pub fn finish(self) -> Result<Stats> {
         let r = self.inner.borrow_mut().finish();
-        r.with_context(|| format!("recording {}", self.path.display()))
+        r.with_context(|| format!("recording to {}", self.what))
     }
 }
 
 impl Drop for Recorder {
     fn drop(&mut self) {
         let inner = self.inner.get_mut();
-        if inner.writer.is_some() {
+        if !inner.finished {
             match inner.finish() {
-                Ok(stats) => log::info!("recorded {stats} to {}", self.path.display()),
-                Err(e) => log::error!("recording {}: {e:#}", self.path.display()),
+                Ok(stats) => log::info!("recorded {stats} to {}", self.what),
+                Err(e) => log::error!("recording to {}: {e:#}", self.what),
             }
         }
     }
 }
 
 impl Inner {
-    fn channel(&mut self, topic: &str, type_name: &str) -> Result<(u16, u32)> {
-        if let Some(c) = self.channels.get_mut(topic) {
-            if c.type_name != type_name {
-                return Err(anyhow!(
-                    "topic {topic} is recorded as {} and cannot also carry {type_name}",
-                    c.type_name
-                ));
-            }
-            let seq = c.sequence;
-            c.sequence = c.sequence.wrapping_add(1);
-            return Ok((c.id, seq));
-        }
-        let w = self.writer.as_mut().ok_or_else(|| anyhow!("finished"))?;
-        let schema_id = match self.schemas.get(type_name) {
-            Some(&id) => id,
+    fn add_channel(&mut self, topic: &str, type_name: &str) -> Result<()> {
+        let schema = match self.schemas.get(type_name) {
+            Some(s) => s.clone(),
             None => {
-                let text = schema::full_text(type_name)?;
-                let id = w
-                    .add_schema(type_name, "ros2msg", text.as_bytes())
-                    .map_err(|e| anyhow!("schema {type_name}: {e}"))?;
-                self.schemas.insert(type_name.to_string(), id);
-                id
+                let text: std::sync::Arc<str> = schema::full_text(type_name)?.into();
+                self.schemas.insert(type_name.to_string(), text.clone());
+                text
             }
         };
-        let id = w
-            .add_channel(schema_id, topic, "cdr", &BTreeMap::new())
-            .map_err(|e| anyhow!("channel {topic}: {e}"))?;
+        let id = u16::try_from(self.channels.len())
+            .map_err(|_| anyhow!("more than {} channels", u16::MAX))?;
+        let info = ChannelInfo {
+            id,
+            topic: topic.to_string(),
+            type_name: type_name.to_string(),
+            schema,
+        };
+        let mut sinks = Vec::new();
+        for (i, s) in self.sinks.iter_mut().enumerate() {
+            if s.accepts(topic) {
+                s.add_channel(&info)?;
+                sinks.push(i);
+            }
+        }
         self.channels.insert(
             topic.to_string(),
             Channel {
-                id,
-                type_name: type_name.to_string(),
-                sequence: 1,
+                info,
+                sequence: 0,
+                sinks,
             },
         );
-        Ok((id, 0))
-    }
-
-    fn write_now(
-        &mut self,
-        channel_id: u16,
-        sequence: u32,
-        log_time: u64,
-        data: &[u8],
-    ) -> Result<()> {
-        let w = self.writer.as_mut().ok_or_else(|| anyhow!("finished"))?;
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id,
-                sequence,
-                log_time,
-                publish_time: log_time,
-            },
-            data,
-        )
-        .map_err(|e| anyhow!("writing a message: {e}"))
-    }
-
-    /// Writes every held message with log time <= `t`, in log-time order.
-    fn flush_through(&mut self, t: u64) -> Result<()> {
-        while let Some(entry) = self.pending.first_entry() {
-            let (log_time, _) = *entry.key();
-            if log_time > t {
-                break;
-            }
-            let (channel, seq, data) = entry.remove();
-            self.write_now(channel, seq, log_time, &data)?;
-            self.written_until = Some(self.written_until.map_or(log_time, |w| w.max(log_time)));
-        }
         Ok(())
     }
 
     fn finish(&mut self) -> Result<Stats> {
-        // What was held back is written even after an error (an I/O error then fails again).
-        if let Err(e) = self.flush_through(u64::MAX) {
-            self.error.get_or_insert_with(|| format!("{e:#}"));
+        self.finished = true;
+        let mut first = None;
+        for s in &mut self.sinks {
+            let r = s.finish();
+            if first.is_none() {
+                first = Some(r);
+            } else if let Err(e) = r {
+                log::error!("{}: {e:#}", s.describe());
+            }
         }
-        let mut w = self
-            .writer
-            .take()
-            .ok_or_else(|| anyhow!("already finished"))?;
-        w.finish()
-            .map_err(|e| anyhow!("finishing the MCAP file: {e}"))?;
-        let file = w.into_inner();
-        let file = file
-            .into_inner()
-            .map_err(|e| anyhow!("flushing the file: {}", e.error()))?;
-        file.sync_all().ok();
-        self.stats.bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
+        let stats = first.unwrap_or_else(|| Ok(Stats::default()))?;
         if let Some(e) = &self.error {
             return Err(anyhow!("{e}"));
         }
-        Ok(self.stats.clone())
+        Ok(stats)
     }
 }
 

@@ -15,7 +15,8 @@
 //! and are not recorded, so a lockstep recording holds exactly what `formation simulate
 //! --record` writes, plus the status topics of the processes.
 
-use crate::{sim, Options, Recorder, Stats};
+use crate::live::LiveSink;
+use crate::{sim, McapSink, Options, Recorder, Sink, Stats};
 use anyhow::Result;
 use formation_core::{AgentId, Scenario};
 use formation_msgs::builtin_interfaces::Time;
@@ -75,7 +76,26 @@ pub fn terms_qos() -> ros_shell::ros2_client::QosProfile {
     q
 }
 
-/// `world_node`'s recorder: the MCAP file, the gradient-term subscriptions and the tool taps.
+/// Where `world_node` sends the run's message stream: an MCAP file (`--record`), a live view
+/// (`--live`), or both.
+#[derive(Debug, Clone, Default)]
+pub struct Outputs {
+    /// The MCAP file.
+    pub record: Option<std::path::PathBuf>,
+    /// `HOST:PORT` of the live view ([`crate::live`]).
+    pub live: Option<String>,
+}
+
+impl Outputs {
+    /// Whether there is anything to record to.
+    pub fn any(&self) -> bool {
+        self.record.is_some() || self.live.is_some()
+    }
+}
+
+/// `world_node`'s recorder: the MCAP file and/or the live view, the gradient-term
+/// subscriptions (only with a file: the live view shows states, odometry, wrenches, the clock,
+/// the statuses and the tool topics, and adds no DDS reader to the run) and the tool taps.
 ///
 /// Recording never stops the run: a write error is logged once, recording stops, and
 /// [`WorldRecorder::finish`] returns the error.
@@ -100,14 +120,41 @@ pub struct WorldRecorder {
 impl WorldRecorder {
     /// Creates the file, subscribes to every agent's gradient terms and taps the tool topics.
     pub fn open(path: &Path, s: &Scenario, mode: ClockMode, sh: &mut Shell) -> Result<Self> {
+        let out = Outputs {
+            record: Some(path.to_path_buf()),
+            live: None,
+        };
+        Self::open_outputs(&out, s, mode, sh)
+    }
+
+    /// Opens the file and/or starts the live view of `out`; with a file, subscribes to every
+    /// agent's gradient terms; taps the tool topics.
+    pub fn open_outputs(
+        out: &Outputs,
+        s: &Scenario,
+        mode: ClockMode,
+        sh: &mut Shell,
+    ) -> Result<Self> {
         let clock = TickClock::new(s.control_period)?;
-        let rec = Recorder::create(
-            path,
-            &Options {
-                reorder_window_ns: REORDER_TICKS * clock.period_ns,
-                ..Options::default()
-            },
-        )?;
+        let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+        if let Some(path) = &out.record {
+            sinks.push(Box::new(McapSink::create(
+                path,
+                &Options {
+                    reorder_window_ns: REORDER_TICKS * clock.period_ns,
+                    ..Options::default()
+                },
+            )?));
+        }
+        if let Some(addr) = &out.live {
+            let live = LiveSink::start(addr, "formation /world")?;
+            log::info!(
+                "/world: live view on ws://{} (Foxglove WebSocket protocol)",
+                live.addr()
+            );
+            sinks.push(Box::new(live));
+        }
+        let rec = Recorder::new(sinks);
         sim::describe_run(&rec, s, "distributed", mode.as_str())?;
         // The names the world uses on the wire (`--ros-args` remappings applied).
         let mut topics = Topics::new(s);
@@ -120,8 +167,10 @@ impl WorldRecorder {
             v.iter_mut().for_each(|t| *t = sh.resolve(t));
         }
         let mut terms_subs = Vec::new();
-        for t in &topics.terms {
-            terms_subs.push(sh.subscription(t, terms_qos())?);
+        if out.record.is_some() {
+            for t in &topics.terms {
+                terms_subs.push(sh.subscription(t, terms_qos())?);
+            }
         }
         let tool_qos = || {
             let mut q = qos::tools();
@@ -131,7 +180,7 @@ impl WorldRecorder {
         let tf_sub = sh.subscription(names::TF, tool_qos())?;
         let markers_sub = sh.subscription(names::MARKERS, tool_qos())?;
         let diagnostics_sub = sh.subscription(names::DIAGNOSTICS, tool_qos())?;
-        log::info!("/world: recording every topic to {}", path.display());
+        log::info!("/world: recording every topic to {}", rec.describe());
         Ok(WorldRecorder {
             rec,
             terms_subs,
@@ -227,11 +276,12 @@ impl WorldRecorder {
             .all(|l| l.get().is_none_or(|t| t >= end))
     }
 
-    /// What the start-up handshake must also wait for: a writer of every terms topic.
+    /// What the start-up handshake must also wait for: a writer of every terms topic (when
+    /// recording them).
     pub fn missing(&self, d: &Discovery) -> Vec<String> {
-        self.topics
-            .terms
+        self.terms_subs
             .iter()
+            .map(|sub| &sub.topic)
             .filter(|t| d.writer_count(t) < 1)
             .map(|t| format!("writer of {t} (recording)"))
             .collect()
@@ -249,18 +299,20 @@ impl WorldRecorder {
             };
         loop {
             self.drain_terms();
-            let complete = self
-                .terms_recorded
-                .borrow()
-                .iter()
-                .all(|&c| c >= self.ticks)
+            // Without a file nothing subscribes to the terms.
+            let complete = (self.terms_subs.is_empty()
+                || self
+                    .terms_recorded
+                    .borrow()
+                    .iter()
+                    .all(|&c| c >= self.ticks))
                 && self.tools_complete();
             if complete || Instant::now() >= deadline {
                 break;
             }
             let _ = sh.wait(Duration::from_millis(20));
         }
-        if mode == ClockMode::Lockstep {
+        if mode == ClockMode::Lockstep && !self.terms_subs.is_empty() {
             let counts = self.terms_recorded.borrow();
             for (i, &c) in counts.iter().enumerate() {
                 if c < self.ticks {

@@ -14,7 +14,13 @@
 //! So a run of T ticks records T + 1 states, odometries and clocks, and T gradient-term and
 //! wrench messages per agent. The world is stepped exactly as `formation_core::sim::run` steps
 //! it (a test checks that the trajectories are identical).
+//!
+//! [`simulate_with`] can also write the world's tool topics (`/tf`, `/world/markers`,
+//! `/diagnostics`, [`crate::tools`]) after the clock of each tick, for the live view, and pace
+//! the run ([`Pacer`]) before each tick goes out.
 
+use crate::live::Pacer;
+use crate::tools::Tools;
 use crate::{node::Topics, Recorder};
 use anyhow::{anyhow, Result};
 use formation_core::control;
@@ -74,19 +80,47 @@ pub fn record_world_tick(
     rec.write(ros_shell::names::CLOCK, &Clock { clock: stamp }, stamp)
 }
 
+/// What [`simulate_with`] adds to the recorded stream.
+#[derive(Debug, Default)]
+pub struct Extras {
+    /// Also write the world's tool topics (`/tf`, markers, diagnostics) at `world_node`'s
+    /// default rates.
+    pub tools: bool,
+    /// Keep simulated time behind wall time (`--live-rate`).
+    pub pacer: Option<Pacer>,
+}
+
 /// Runs the scenario in-process from t = 0 to t_final with `agents`, recording every tick into
 /// `rec`; `on_tick` sees the world after every tick (as with `formation_core::sim::run_with`).
 pub fn simulate(
     s: &Scenario,
+    agents: sim::Agents,
+    rec: &Recorder,
+    on_tick: impl FnMut(&World),
+) -> Result<(World, SafetyLog)> {
+    simulate_with(s, agents, rec, Extras::default(), on_tick)
+}
+
+/// [`simulate`], with the tool topics and the pacing of `extras`.
+pub fn simulate_with(
+    s: &Scenario,
     mut agents: sim::Agents,
     rec: &Recorder,
+    mut extras: Extras,
     mut on_tick: impl FnMut(&World),
 ) -> Result<(World, SafetyLog)> {
     let clock = TickClock::new(s.control_period)?;
     let topics = Topics::new(s);
+    let mut tools = extras.tools.then(|| Tools::new(s));
     let mut w = World::new(s);
     loop {
+        if let Some(p) = &mut extras.pacer {
+            p.wait(w.time());
+        }
         record_world_tick(rec, &topics, &clock, &w)?;
+        if let Some(t) = &mut tools {
+            t.record(rec, &w, &clock, "lockstep")?;
+        }
         if w.done() {
             break;
         }

@@ -60,6 +60,7 @@ fn a_small_file_round_trips_through_the_mcap_reader() {
                 compression,
                 chunk_size: 512, // several chunks
                 reorder_window_ns: 20,
+                ..Options::default()
             },
         )
         .unwrap();
@@ -342,4 +343,99 @@ fn cost_of_recording_the_paper_run() {
             s.ticks() as f64 / dt
         );
     }
+}
+
+/// (channel, sequence, log time, bytes)
+type KeptMessage = (u16, u32, u64, Vec<u8>);
+
+/// A sink that keeps what it gets, for the fan-out tests.
+#[derive(Default)]
+struct Kept {
+    channels: std::rc::Rc<RefCell<Vec<(String, String, bool)>>>,
+    messages: std::rc::Rc<RefCell<Vec<KeptMessage>>>,
+    wants: bool,
+}
+
+impl Sink for Kept {
+    fn describe(&self) -> String {
+        "kept".into()
+    }
+    fn add_channel(&mut self, ch: &ChannelInfo) -> Result<()> {
+        let full = ch
+            .schema
+            .starts_with(schema::msg_text(&ch.type_name).unwrap());
+        self.channels
+            .borrow_mut()
+            .push((ch.topic.clone(), ch.type_name.clone(), full));
+        Ok(())
+    }
+    fn wants(&self, _ch: &ChannelInfo) -> bool {
+        self.wants
+    }
+    fn message(&mut self, ch: &ChannelInfo, seq: u32, log_time: u64, data: &[u8]) -> Result<()> {
+        self.messages
+            .borrow_mut()
+            .push((ch.id, seq, log_time, data.to_vec()));
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<Stats> {
+        Ok(Stats::default())
+    }
+}
+
+/// One channel list, one encoding: the file and a second sink get the same channels and the
+/// same bytes; a topic the file excludes goes to the other sink only; a sink that wants
+/// nothing gets no bytes and costs no encoding.
+#[test]
+fn sinks_share_the_channels_and_the_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fan.mcap");
+    let kept = Kept {
+        wants: true,
+        ..Kept::default()
+    };
+    let (channels, messages) = (kept.channels.clone(), kept.messages.clone());
+    let file = McapSink::create(
+        &path,
+        &Options {
+            exclude_topics: vec!["/tf".into()],
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    let rec = Recorder::new(vec![Box::new(file), Box::new(kept)]);
+    let t = |ns| Time::from_nanos(ns);
+    for k in 0..3 {
+        rec.write("/clock", &Clock { clock: t(k) }, t(k)).unwrap();
+        let tf = formation_msgs::tf2_msgs::TFMessage::default();
+        rec.write("/tf", &tf, t(k)).unwrap();
+    }
+    let stats = rec.finish().unwrap();
+    assert_eq!(stats.messages, 3);
+    assert_eq!(stats.topics.len(), 1);
+    assert_eq!(
+        *channels.borrow(),
+        vec![
+            ("/clock".into(), "rosgraph_msgs/msg/Clock".into(), true),
+            ("/tf".into(), "tf2_msgs/msg/TFMessage".into(), true),
+        ]
+    );
+    let kept = messages.borrow();
+    assert_eq!(kept.len(), 6);
+    let bytes = read(&path);
+    let in_file: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    assert_eq!(in_file.len(), 3);
+    for (m, k) in in_file.iter().zip(kept.iter().filter(|k| k.0 == 0)) {
+        assert_eq!((m.sequence, m.log_time, &m.data[..]), (k.1, k.2, &k.3[..]));
+    }
+
+    // A sink that wants nothing now.
+    let idle = Kept::default();
+    let got = idle.messages.clone();
+    let rec = Recorder::new(vec![Box::new(idle)]);
+    rec.write("/clock", &Clock::default(), t(0)).unwrap();
+    assert!(got.borrow().is_empty());
 }

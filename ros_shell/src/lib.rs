@@ -40,9 +40,11 @@ pub mod process;
 pub mod pubsub;
 pub mod qos;
 pub mod ros_args;
+pub mod rosout;
 pub mod security;
 pub mod shell;
 pub mod stats;
+pub mod type_hash;
 pub mod watchdog;
 
 pub use clock::{header, Resend, TickClock};

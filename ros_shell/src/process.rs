@@ -159,7 +159,7 @@ pub fn init_logging() {
     };
     let spec = user_spec.unwrap_or_else(|| "info,rustdds=error,ros2_client=error".to_string());
     let start = std::time::Instant::now();
-    let _ = env_logger::Builder::new()
+    let stderr = env_logger::Builder::new()
         .parse_filters(&spec)
         .format(move |buf, r| {
             if noise
@@ -178,7 +178,34 @@ pub fn init_logging() {
             let t = start.elapsed().as_secs_f64();
             writeln!(buf, "[{t:9.3} {lvl} {}] {}", r.target(), r.args())
         })
-        .try_init();
+        .build();
+    let max = stderr.filter().max(crate::rosout::max_level());
+    if log::set_boxed_logger(Box::new(Tee { stderr })).is_ok() {
+        log::set_max_level(max);
+    }
+}
+
+/// The process logger: stderr through the `RUST_LOG` filter, and `/rosout` through the node's
+/// log level ([`crate::rosout`]), each with its own filter.
+struct Tee {
+    stderr: env_logger::Logger,
+}
+
+impl log::Log for Tee {
+    fn enabled(&self, m: &log::Metadata) -> bool {
+        self.stderr.enabled(m) || crate::rosout::wanted(m.level(), m.target())
+    }
+
+    fn log(&self, r: &log::Record) {
+        if self.stderr.matches(r) {
+            self.stderr.log(r);
+        }
+        crate::rosout::forward(r);
+    }
+
+    fn flush(&self) {
+        self.stderr.flush();
+    }
 }
 
 /// Records dropped by (target prefix, message substring): the harmless errors RustDDS logs in

@@ -14,7 +14,8 @@ pub const CONTROL_DEPTH: usize = 16;
 pub const WRITE_BLOCK: Duration = Duration::from_secs(2);
 
 /// The controller topics (`/agent_<i>/state`, `/agent_<i>/gradient_terms`,
-/// `/agent_<i>/wrench`, `*/status`): reliable, transient-local, keep-last 16.
+/// `/agent_<i>/wrench`, `*/status`): reliable, transient-local, keep-last 16 (the readers; the
+/// writers keep the latest sample only: [`control_writer`]).
 ///
 /// * Reliable: a lockstep run must not lose a sample; a reliable writer also serves
 ///   best-effort readers, and rclpy's default subscription (reliable, volatile, keep-last
@@ -36,6 +37,33 @@ pub const fn control() -> QosProfile {
         lifespan: None,
         liveliness: Liveliness::Automatic,
         liveliness_lease: None,
+    }
+}
+
+/// The writers of the controller topics: [`control`] with keep-last 1, the latest sample.
+///
+/// History depth does not decide what a matched reliable reader gets (the writer keeps every
+/// sample until each reliable reader has acknowledged it; [`WRITE_BLOCK`] bounds that), only
+/// what a reader that joins later gets: the newest sample, as from a latched topic. A
+/// `ros2 topic echo` started five seconds into a run first prints the current tick and status,
+/// not the first second of the run (the writers' RustDDS carries a patch for that:
+/// docs/upstream/rustdds-late-joiner.md).
+pub const fn control_writer() -> QosProfile {
+    QosProfile {
+        history: History::KeepLast { depth: 1 },
+        ..control()
+    }
+}
+
+/// The writer of `/agent_<i>/state`: [`control_writer`], but volatile. The world sends these
+/// only while some process reads them (and in the first second of a run), so a latched
+/// sample would be the one of the last time someone read them, seconds or minutes old; a
+/// reader that joins later gets the next one instead, within a second (the world checks the
+/// graph once a second). No control loop reads them.
+pub const fn state_writer() -> QosProfile {
+    QosProfile {
+        durability: Durability::Volatile,
+        ..control_writer()
     }
 }
 
@@ -81,5 +109,20 @@ pub const fn tools() -> QosProfile {
         lifespan: None,
         liveliness: Liveliness::Automatic,
         liveliness_lease: None,
+    }
+}
+
+/// `/rosout`: rcl's `rcl_qos_profile_rosout_default` (reliable, transient-local, keep-last
+/// 1000, lifespan 10 s), so a console that starts late still gets the recent records. A full
+/// send window fails at once: a node never waits for a log reader.
+pub const fn rosout() -> QosProfile {
+    QosProfile {
+        reliability: Reliability::Reliable {
+            when_full: WhenFull::Fail,
+        },
+        durability: Durability::TransientLocal,
+        history: History::KeepLast { depth: 1000 },
+        lifespan: Some(Duration::from_secs(10)),
+        ..tools()
     }
 }

@@ -11,10 +11,12 @@
 //! * [`RosArgs::parse`] reads `-r/--remap FROM:=TO` (with `__node`, `__ns`, and the
 //!   node-targeted form `NODE:FROM:=TO`), `-p/--param NAME:=VALUE` (the value is YAML, as in
 //!   rcl: `true`, `60`, `60.0`, `[1, 2]`, anything else a string), `--params-file FILE`
-//!   (the rcl parameter file format, see [`params_file`]), and accepts the logging flags
-//!   (`--log-level`, `--enable/disable-rosout-logs`, `--enable/disable-stdout-logs`,
-//!   `--enable/disable-external-lib-logs`) and `-e/--enclave` without applying them. Anything
-//!   else is an error, as rclcpp's `UnknownROSArgsError`.
+//!   (the rcl parameter file format, see [`params_file`]), the logging flags of `/rosout`
+//!   (`--log-level [NAME:=]LEVEL`, `--enable/disable-rosout-logs`,
+//!   `--enable/disable-external-lib-logs`: [`RosArgs::rosout_settings`]), and accepts
+//!   `--enable/disable-stdout-logs` and `-e/--enclave` without applying them (stderr is each
+//!   node's log file; the enclave comes from `ROS_SECURITY_ENCLAVE_OVERRIDE`). Anything else is
+//!   an error, as rclcpp's `UnknownROSArgsError`.
 //! * [`RosArgs::resolve`] turns a topic name into its final form for a node (namespace,
 //!   `~`, remapping rules).
 
@@ -93,17 +95,34 @@ pub struct RosArgs {
     params: Vec<Override>,
     /// `--params-file` files, in order.
     params_files: Vec<PathBuf>,
+    /// `--log-level LEVEL` (the last one), the default of every logger.
+    log_level: Option<log::LevelFilter>,
+    /// `--log-level NAME:=LEVEL`, in order.
+    logger_levels: Vec<(String, log::LevelFilter)>,
+    /// `--enable/--disable-rosout-logs` (the last one).
+    rosout_logs: Option<bool>,
+    /// `--enable/--disable-external-lib-logs` (the last one).
+    external_lib_logs: Option<bool>,
 }
 
-/// Flags that take no value and that we accept without applying.
-const ACCEPTED_FLAGS: &[&str] = &[
-    "--enable-rosout-logs",
-    "--disable-rosout-logs",
-    "--enable-stdout-logs",
-    "--disable-stdout-logs",
-    "--enable-external-lib-logs",
-    "--disable-external-lib-logs",
-];
+/// Flags that take no value and that we accept without applying (stderr is the log file of
+/// every node: `formation launch` reads its progress lines from it).
+const ACCEPTED_FLAGS: &[&str] = &["--enable-stdout-logs", "--disable-stdout-logs"];
+
+/// rcutils' severity names (case-insensitive), as `--log-level` takes them.
+fn parse_level(text: &str) -> Result<log::LevelFilter> {
+    Ok(match text.to_ascii_lowercase().as_str() {
+        "debug" => log::LevelFilter::Debug,
+        "info" | "unset" => log::LevelFilter::Info,
+        "warn" => log::LevelFilter::Warn,
+        "error" => log::LevelFilter::Error,
+        "fatal" => log::LevelFilter::Off,
+        _ => bail!(
+            "--ros-args --log-level {text:?}: unknown severity (one of debug, info, warn, error, \
+             fatal, unset; or NAME:=SEVERITY)"
+        ),
+    })
+}
 
 impl RosArgs {
     /// Parses the arguments of the `--ros-args` sections (see [`split`]).
@@ -140,9 +159,22 @@ impl RosArgs {
                     let f = value(a)?;
                     r.params_files.push(PathBuf::from(f));
                 }
-                "--log-level" | "-e" | "--enclave" => {
+                "--log-level" => {
+                    let v = value(a)?;
+                    match v.split_once(":=") {
+                        Some((name, level)) => r
+                            .logger_levels
+                            .push((name.to_string(), parse_level(level)?)),
+                        None => r.log_level = Some(parse_level(v)?),
+                    }
+                }
+                "-e" | "--enclave" => {
                     value(a)?;
                 }
+                "--enable-rosout-logs" => r.rosout_logs = Some(true),
+                "--disable-rosout-logs" => r.rosout_logs = Some(false),
+                "--enable-external-lib-logs" => r.external_lib_logs = Some(true),
+                "--disable-external-lib-logs" => r.external_lib_logs = Some(false),
                 f if ACCEPTED_FLAGS.contains(&f) => {}
                 other => bail!(
                     "unknown ROS argument {other:?} (known: -r/--remap, -p/--param, --params-file, \
@@ -151,6 +183,23 @@ impl RosArgs {
             }
         }
         Ok(r)
+    }
+
+    /// What this node publishes on `/rosout` (see [`crate::rosout`]): a `--log-level` rule
+    /// that names the node's logger wins over the plain `--log-level`; INFO without either.
+    pub fn rosout_settings(&self, default_name: &str) -> crate::rosout::Settings {
+        let logger = crate::rosout::logger_name(&self.fully_qualified_name(default_name));
+        let named = self
+            .logger_levels
+            .iter()
+            .rev()
+            .find(|(name, _)| *name == logger)
+            .map(|(_, level)| *level);
+        crate::rosout::Settings {
+            level: named.or(self.log_level).unwrap_or(log::LevelFilter::Info),
+            enabled: self.rosout_logs.unwrap_or(true),
+            external: self.external_lib_logs.unwrap_or(false),
+        }
     }
 
     fn add_remap(&mut self, rule: &str) -> Result<()> {
@@ -471,6 +520,34 @@ mod tests {
         assert_eq!(r.resolve("agent_9", "/clock"), "/clock");
         assert_eq!(r.resolve("agent_9", "/tf"), "/fleet/tf");
         assert_eq!(r.resolve("agent_9", "~/x"), "/fleet/agent_2/x");
+    }
+
+    #[test]
+    fn log_flags_set_what_rosout_publishes() {
+        let parse =
+            |a: &[&str]| RosArgs::parse(&a.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        let d = parse(&[]).unwrap().rosout_settings("world");
+        assert_eq!(d, crate::rosout::Settings::default());
+        assert_eq!(d.level, log::LevelFilter::Info);
+        let r = parse(&["--log-level", "WARN", "--log-level", "fleet.agent_2:=debug"]).unwrap();
+        assert_eq!(r.rosout_settings("world").level, log::LevelFilter::Warn);
+        let named = parse(&[
+            "-r",
+            "__ns:=/fleet",
+            "--log-level",
+            "warn",
+            "--log-level",
+            "fleet.agent_2:=debug",
+            "--disable-rosout-logs",
+            "--enable-external-lib-logs",
+        ])
+        .unwrap()
+        .rosout_settings("agent_2");
+        assert_eq!(named.level, log::LevelFilter::Debug);
+        assert!(!named.enabled);
+        assert!(named.external);
+        let e = parse(&["--log-level", "loud"]).unwrap_err().to_string();
+        assert!(e.contains("\"loud\"") && e.contains("debug, info"), "{e}");
     }
 
     #[test]

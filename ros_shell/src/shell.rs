@@ -3,7 +3,7 @@
 
 use crate::discovery::{prefix_of, Discovery, GraphAnnouncer, GuidPrefix, Lost};
 use crate::pubsub::{retry_when_busy, Pub, Readiness, Sub};
-use crate::{params, ports, ros_args, security, watchdog};
+use crate::{params, ports, qos, ros_args, security, watchdog};
 use anyhow::{anyhow, bail, Context as _, Result};
 use formation_msgs::RosMessage;
 use ros2_client::dds::rustdds::{
@@ -85,6 +85,18 @@ pub struct Shell {
     own_prefix: GuidPrefix,
     lost: Vec<Lost>,
     gone: HashSet<GuidPrefix>,
+    /// This node's writer is the one `/rosout` publishes on ([`crate::rosout::attach`]).
+    rosout: bool,
+}
+
+impl Drop for Shell {
+    /// The node goes: `/rosout` lets its writer go with it (records logged after this are in
+    /// the log file only), so the writer does not keep the participant alive.
+    fn drop(&mut self) {
+        if self.rosout {
+            crate::rosout::off();
+        }
+    }
 }
 
 impl Shell {
@@ -112,6 +124,8 @@ impl Shell {
                 watchdog::exit_stuck,
             );
         }
+        // Before any endpoint: each announces its type hash.
+        crate::type_hash::register();
         // DDS Security when ROS_SECURITY_ENABLE=true (docs/security.md); an error if it is
         // asked for and cannot be had, never a silently insecure participant.
         let context = ports::open_participant(&fqn, domain, || {
@@ -126,15 +140,31 @@ impl Shell {
         let node_name =
             NodeName::new(&ns, &base_name).map_err(|e| anyhow!("bad node name {fqn:?}: {e:?}"))?;
         // ros2-client's parameter services need its Spinner (see the crate docs): ours are in
-        // `params`. rosout on, like rclpy.
-        let node = context
+        // `params`. Our own /rosout writer ([`crate::rosout`]), with rcl's QoS.
+        let mut node = context
             .new_node(
                 node_name,
                 NodeOptions::new()
-                    .enable_rosout(true)
+                    .enable_rosout(false)
                     .start_parameter_services(false),
             )
             .map_err(|e| anyhow!("cannot create node {fqn}: {e:?}"))?;
+        let settings = ros.rosout_settings(default_name);
+        let mut rosout = false;
+        if settings.enabled {
+            match node.create_publisher(&context.get_rosout_topic(), Some(qos::rosout())) {
+                Ok(w) => {
+                    crate::rosout::attach(w, crate::rosout::logger_name(&fqn), settings);
+                    rosout = true;
+                }
+                Err(e) => {
+                    crate::rosout::off();
+                    log::warn!("no /rosout for {fqn} (the log file has every record): {e:?}")
+                }
+            }
+        } else {
+            crate::rosout::off();
+        }
         let poll = mio1::Poll::new().context("mio poll")?;
         let serve_params = params.is_some();
         let params = params.unwrap_or_else(|| params::ParamStore::new(&fqn));
@@ -169,6 +199,7 @@ impl Shell {
             own_prefix,
             lost: Vec::new(),
             gone: HashSet::new(),
+            rosout,
         })
     }
 

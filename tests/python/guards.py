@@ -27,3 +27,18 @@ def namespace_missing():
         if shutil.which(tool) is None:
             why.append(f"`{tool}` not found")
     return why
+
+
+def run_missing(repo, binaries, modules):
+    """What a test that runs the release `binaries` in a network namespace beside the Python
+    `modules` lacks here."""
+    why = namespace_missing()
+    for b in binaries:
+        if not (repo / "target" / "release" / b).is_file():
+            why.append(f"target/release/{b} not built (cargo build --release)")
+    for mod in modules:
+        try:
+            __import__(mod)
+        except Exception as e:  # ImportError, or a broken native library
+            why.append(f"cannot import {mod}: {e}")
+    return why

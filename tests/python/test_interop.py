@@ -28,29 +28,18 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 PROBE = Path(__file__).resolve().parent / "interop_probe.py"
-from guards import namespace_missing, skip_or_fail
+from guards import run_missing, skip_or_fail
 AGENTS = [1, 2, 3, 4]
 NODES = ["/world"] + [f"/agent_{i}" for i in AGENTS]
 NETNS = ('ip link set lo up && ip link set lo multicast on && '
          'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 
 
-def _missing():
-    why = namespace_missing()
-    for b in ("formation", "world_node", "agent_node"):
-        if not (REPO / "target" / "release" / b).is_file():
-            why.append(f"target/release/{b} not built (cargo build --release)")
-    for mod in ("rclpy", "nav_msgs.msg", "geometry_msgs.msg", "rosgraph_msgs.msg",
-                "visualization_msgs.msg", "diagnostic_msgs.msg", "rcl_interfaces.msg",
-                "cyclonedds.domain", "yaml"):
-        try:
-            __import__(mod)
-        except Exception as e:  # ImportError, or a broken native library
-            why.append(f"cannot import {mod}: {e}")
-    return why
-
-
-skip_or_fail(_missing(), "rclpy interop tests")
+skip_or_fail(run_missing(REPO, ("formation", "world_node", "agent_node"),
+                         ("rclpy", "nav_msgs.msg", "geometry_msgs.msg", "rosgraph_msgs.msg",
+                          "visualization_msgs.msg", "diagnostic_msgs.msg", "rcl_interfaces.msg",
+                          "cyclonedds.domain", "yaml")),
+             "rclpy interop tests")
 
 import yaml  # noqa: E402  (after the check above)
 

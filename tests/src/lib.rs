@@ -50,7 +50,8 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
-/// A fresh, empty scratch folder for one test.
+/// A fresh, empty scratch folder for one test. Registered for the independent checker (see
+/// [`register_for_check`]): every run folder a test makes inside it is checked afterwards.
 pub fn scratch(name: &str) -> PathBuf {
     let d = workspace()
         .join("target")
@@ -58,7 +59,38 @@ pub fn scratch(name: &str) -> PathBuf {
         .join(format!("{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
+    register_for_check("dir", &d);
     d
+}
+
+/// When `FORMATION_CHECK_RUNS=<dir>` is set (tests/run.sh sets it), appends `kind<TAB>path` to
+/// `<dir>/runs.txt`, so that `tests/checker/check_run.py --registry <dir>/runs.txt` recomputes
+/// every registered run's margins from its trajectory after the tests (docs/checker.md). `kind`
+/// is `run` (a run's out folder) or `dir` (a scratch folder: every run folder below it counts).
+/// The tests never delete their folders, so the runs are still there; a run without
+/// `summary.json` (a test made it fail) is counted as skipped. One `write` per line, with
+/// `O_APPEND`: lines of concurrent tests and test processes do not interleave.
+pub fn register_for_check(kind: &str, dir: &Path) {
+    let Some(reg) = std::env::var_os("FORMATION_CHECK_RUNS") else {
+        return;
+    };
+    let reg = PathBuf::from(reg);
+    let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+    let line = format!("{kind}\t{}\n", dir.display());
+    let written = std::fs::create_dir_all(&reg).and_then(|()| {
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(reg.join("runs.txt"))?;
+        std::io::Write::write_all(&mut f, line.as_bytes())
+    });
+    if let Err(e) = written {
+        panic!(
+            "FORMATION_CHECK_RUNS={}: cannot register {}: {e}",
+            reg.display(),
+            dir.display()
+        );
+    }
 }
 
 const NETNS_SETUP: &str = "ip link set lo up && ip link set lo multicast on && \
@@ -136,6 +168,7 @@ pub fn run_bounded(cmd: &mut Command, limit: Duration, what: &str) -> Output {
 
 /// `formation launch SCENARIO --out OUT EXTRA...` in a private network namespace.
 pub fn launch(scenario: &Path, out: &Path, extra: &[&str], limit: Duration) -> Output {
+    register_for_check("run", out);
     let mut c = netns(&bin("formation"));
     c.arg("launch")
         .arg(scenario)
@@ -157,6 +190,7 @@ pub fn text(o: &Output) -> String {
 
 /// `summary.json` of a run folder.
 pub fn summary(out: &Path) -> serde_json::Value {
+    register_for_check("run", out);
     let p = out.join("summary.json");
     let t = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
     serde_json::from_str(&t).unwrap()
@@ -178,6 +212,7 @@ pub fn stats_extra(log: &Path) -> serde_json::Value {
 /// converged; a shortened run may end 1, not converged); panics with the output otherwise.
 pub fn simulate(scenario: &Path, name: &str, codes: &[i32]) -> PathBuf {
     let out = scratch(&format!("simulate-{name}"));
+    register_for_check("run", &out);
     let o = run_bounded(
         Command::new(bin("formation"))
             .arg("simulate")

@@ -141,6 +141,96 @@ fn read(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join(name)).unwrap_or_default()
 }
 
+/// The documented cause of a failed secure start, and only it: for each agent whose start-up
+/// timed out, what it missed, when every missing item is an endpoint of the run's own
+/// participants (`reader of /agent_3/incoming_terms`, `writers of /agent_1/incoming_terms: 2
+/// of 3`, `writer of /world/states`). Empty when any agent's start-up failed another way
+/// (something else missing, no agent timed out, a panic), so such a run fails at once.
+fn unmet_pairs(out: &Path) -> Vec<(u32, String)> {
+    let own_topic = |t: &str| {
+        t == "/world/states"
+            || t.strip_prefix("/agent_")
+                .and_then(|r| r.split_once('/'))
+                .and_then(|(id, _)| id.parse::<u32>().ok())
+                .is_some_and(|id| (1..=4).contains(&id))
+    };
+    let mut pairs = Vec::new();
+    for a in 1..=4u32 {
+        let log = read(out, &format!("agent_{a}.log"));
+        if log.contains("panicked") {
+            return Vec::new();
+        }
+        let Some(line) = log.lines().find(|l| l.contains("start-up timed out")) else {
+            continue;
+        };
+        let Some((_, missing)) = line.split_once("not discovered: ") else {
+            return Vec::new();
+        };
+        for item in missing.split("; ") {
+            let topic = ["reader of ", "writer of ", "writers of "]
+                .iter()
+                .find_map(|p| item.strip_prefix(p))
+                .map(|t| t.split(':').next().unwrap_or(t));
+            match topic {
+                Some(t) if own_topic(t) => pairs.push((a, item.to_string())),
+                _ => return Vec::new(),
+            }
+        }
+    }
+    pairs
+}
+
+/// The retry's cause check on logs like those of a failed secure start: only a start-up that
+/// timed out missing the run's own endpoints counts.
+#[test]
+fn only_a_pair_of_the_runs_own_participants_that_never_met_is_retried() {
+    let dir = scratch("security-unmet-pairs");
+    let put = |name: &str, text: &str| std::fs::write(dir.join(name), text).unwrap();
+    let timed_out = "[ 60.1 ERROR agent_node] /agent_3: start-up timed out after 60 s, not \
+                     discovered: ";
+    put(
+        "agent_1.log",
+        "[ 0.2 INFO agent_node] /agent_1: READY after 0.41 s\n",
+    );
+    put(
+        "agent_3.log",
+        &format!("{timed_out}reader of /agent_4/incoming_terms; writers of /agent_3/incoming_terms: 2 of 3\n"),
+    );
+    assert_eq!(
+        unmet_pairs(&dir),
+        vec![
+            (3, "reader of /agent_4/incoming_terms".to_string()),
+            (3, "writers of /agent_3/incoming_terms: 2 of 3".to_string())
+        ]
+    );
+    put(
+        "agent_3.log",
+        &format!("{timed_out}writer of /world/states\n"),
+    );
+    assert_eq!(unmet_pairs(&dir).len(), 1);
+    // Anything else is not the documented cause.
+    put(
+        "agent_3.log",
+        &format!("{timed_out}reader of /agent_9/incoming_terms\n"),
+    );
+    assert!(unmet_pairs(&dir).is_empty());
+    put(
+        "agent_3.log",
+        &format!("{timed_out}reader of /intruder/wrench\n"),
+    );
+    assert!(unmet_pairs(&dir).is_empty());
+    put(
+        "agent_3.log",
+        "thread 'main' panicked at agent_node/src/main.rs:1:1\n",
+    );
+    assert!(unmet_pairs(&dir).is_empty());
+    put(
+        "agent_3.log",
+        "[ 0.2 INFO agent_node] /agent_3: READY after 0.41 s\n",
+    );
+    assert!(unmet_pairs(&dir).is_empty(), "no agent timed out");
+}
+
 #[test]
 fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent() {
     if skipped("secure lockstep run") {
@@ -161,22 +251,24 @@ fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent
     // now and then two of the run's own participants never authenticate each other: every
     // process starts, and the start-up times out naming the endpoints of that pair (about 1
     // start in 10 on this 2-core machine, more under load). That run then proves nothing
-    // about this test's claims, so it is run again, at most twice more, with a WARNING that
-    // says so; a run that fails any other way fails the test, and every assertion below
-    // applies to the last run.
+    // about this test's claims, so it is run again, at most twice more, with a WARNING on
+    // stderr that names the pair; only that cause is retried (`unmet_pairs`: the world timed
+    // out and every agent that timed out misses nothing but endpoints of the run), a run
+    // that fails any other way fails the test, and every assertion below applies to the last
+    // run.
     let mut attempt = 0;
     let (o, out, run_s) = loop {
         attempt += 1;
         let (o, out, run_s) = secure_run(&dir.join(format!("out{attempt}")), &ks, &own_ca);
         let world = read(&out, "world.log");
-        let pair_never_met = !String::from_utf8_lossy(&o.stdout).contains("world_exit=0")
+        let timed_out = !String::from_utf8_lossy(&o.stdout).contains("world_exit=0")
             && world.contains("start-up timed out");
-        if pair_never_met && attempt < 3 {
-            let waits: Vec<&str> = world.lines().filter(|l| l.contains("timed out")).collect();
+        let pairs = unmet_pairs(&out);
+        if timed_out && !pairs.is_empty() && attempt < 3 {
             eprintln!(
-                "WARNING: secure run {attempt}: two participants never authenticated each other \
-                 (RustDDS gives a handshake up after 10 resends); running it again:\n{}",
-                waits.join("\n")
+                "WARNING: secure run {attempt}: participants of the run never discovered each \
+                 other (RustDDS gives a handshake up after 10 resends), (agent, missing): \
+                 {pairs:?}; running it again"
             );
             continue;
         }

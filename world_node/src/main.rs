@@ -67,6 +67,13 @@ struct Args {
     /// Record every topic of the run into this MCAP file (docs/recording.md).
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Serve the run live on the Foxglove WebSocket protocol at HOST:PORT (docs/live.md).
+    #[arg(long, value_name = "HOST:PORT")]
+    live: Option<String>,
+    /// With `--live`, lockstep: the real-time factor the run is held to (simulated time <=
+    /// X * wall time), so that a viewer can follow it; 0 = as fast as possible.
+    #[arg(long, value_name = "X", default_value_t = formation_record::live::DEFAULT_RATE)]
+    live_rate: f64,
 }
 
 fn main() {
@@ -154,16 +161,33 @@ fn run(args: &Args, ros: RosArgs) -> Result<i32> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     // Parameters: seeded from the scenario and the flags, then `--ros-args` overrides.
-    let (params, set) = params::world_params(args, &s, domain, &ros).map_err(bad)?;
+    let (params, mut set) = params::world_params(args, &s, domain, &ros).map_err(bad)?;
+    if args.live.is_some() && args.node.clock == ClockMode::Lockstep {
+        // `--live-rate X`: at most X / control_period ticks per second (the lockstep pacing
+        // of `max_rate`; the slower of the two wins).
+        let x = formation_record::live::check_rate(args.live_rate).map_err(|e| bad(e.into()))?;
+        if x > 0.0 {
+            let live = x / s.control_period;
+            set.max_rate = if set.max_rate > 0.0 {
+                set.max_rate.min(live)
+            } else {
+                live
+            };
+        }
+    }
     let roster = Roster::new(
         &s.agents.iter().map(|a| a.id).collect::<Vec<_>>(),
         set.max_wrench,
     );
     let mut session = Session::new(World::new(&s), roster);
     let mut node = WorldNode::new(s, clock, args.node.clock, domain, ros, params)?;
-    if let Some(path) = &args.record {
-        let rec = formation_record::node::WorldRecorder::open(
-            path,
+    let outputs = formation_record::node::Outputs {
+        record: args.record.clone(),
+        live: args.live.clone(),
+    };
+    if outputs.any() {
+        let rec = formation_record::node::WorldRecorder::open_outputs(
+            &outputs,
             &node.s,
             args.node.clock,
             &mut node.sh,
@@ -306,15 +330,15 @@ impl WorldNode {
         let mut wrench_subs = Vec::new();
         let mut status_subs = Vec::new();
         for &id in &ids {
-            state_pubs.push(sh.publisher(&agent_topic(id, names::STATE), qos::control())?);
+            state_pubs.push(sh.publisher(&agent_topic(id, names::STATE), qos::state_writer())?);
             odom_pubs.push(sh.publisher(&agent_topic(id, names::ODOM), qos::tools())?);
             // Best-effort reader of a reliable writer: no ACKNACK per u (qos::best_effort).
             wrench_subs.push(sh.subscription(&agent_topic(id, names::WRENCH), qos::best_effort())?);
             status_subs.push(sh.subscription(&agent_topic(id, names::STATUS), qos::control())?);
         }
-        let states_pub = sh.publisher(names::WORLD_STATES, qos::control())?;
+        let states_pub = sh.publisher(names::WORLD_STATES, qos::control_writer())?;
         let clock_pub = sh.publisher(names::CLOCK, qos::tools())?;
-        let status_pub = sh.publisher(names::WORLD_STATUS, qos::control())?;
+        let status_pub = sh.publisher(names::WORLD_STATUS, qos::control_writer())?;
         let viz = RefCell::new(viz::Viz::new(&mut sh, &s)?);
         let n = ids.len();
         let tool_topics: Vec<String> = state_pubs

@@ -26,6 +26,8 @@ pub struct Setup {
     pub run_timeout: Duration,
     /// Where each process runs (slot 0 the world, i the i-th agent).
     pub placement: Placement,
+    /// More arguments for `world_node` (the live-view comparison: `--live ...`).
+    pub world_args: Vec<String>,
 }
 
 /// What one completed run measured.
@@ -96,6 +98,7 @@ pub fn run(
     let spawned = (|| -> Result<()> {
         let mut wargs = common.clone();
         wargs.extend(["--out".to_string(), dir.display().to_string()]);
+        wargs.extend(setup.world_args.iter().cloned());
         children.push(Child::new(launch::spawn(
             "/world",
             &setup.world_bin,

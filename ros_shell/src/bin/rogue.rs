@@ -110,7 +110,8 @@ fn main() -> Result<()> {
         });
     }
     let watch = watch.unwrap_or(ids[0]);
-    let sub = sh.subscription::<AgentState>(&agent_topic(watch, names::STATE), qos::control())?;
+    // volatile, as the world's writer of it (`qos::state_writer`)
+    let sub = sh.subscription::<AgentState>(&agent_topic(watch, names::STATE), qos::tools())?;
     let mut sent = 0u64;
     let mut last = None;
     while !ros_shell::stop_requested() && sent < ticks {
