@@ -9,9 +9,12 @@ fn formation() -> Command {
     c
 }
 
+/// A fresh folder for one test's output, registered for the independent checker (a folder
+/// that ends without a summary.json is counted as skipped there).
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("formation-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
+    formation_tests::register_for_check("dir", &d);
     d
 }
 
@@ -71,7 +74,9 @@ fn missing_file_and_bad_yaml_are_clear_errors() {
 
 #[test]
 fn simulate_writes_summary_and_trajectory_and_exits_by_the_specs() {
-    let dir = tmp("sim");
+    // One folder per run, kept for the independent checker (`tmp` empties it next time).
+    let base = tmp("sim");
+    let dir = base.join("paper");
     let out = formation()
         .args(["simulate", "config/paper.yaml", "--quiet", "--out"])
         .arg(&dir)
@@ -104,6 +109,7 @@ fn simulate_writes_summary_and_trajectory_and_exits_by_the_specs() {
     assert_eq!(csv.lines().count(), 3002);
 
     // infeasible without the flag: refused; with it: runs, exit 1 (formation not reached)
+    let dir = base.join("paper_as_printed");
     let refused = formation()
         .args([
             "simulate",
@@ -131,7 +137,6 @@ fn simulate_writes_summary_and_trajectory_and_exits_by_the_specs() {
         table.contains("STALLED") && table.contains("VIOLATED"),
         "{table}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// `formation generate` writes a scenario that `check` accepts, the same for the same seed,
