@@ -20,16 +20,13 @@ use crate::{sim, McapSink, Options, Recorder, Sink, Stats};
 use anyhow::Result;
 use formation_core::{AgentId, Scenario};
 use formation_msgs::builtin_interfaces::Time;
-use formation_msgs::diagnostic_msgs::DiagnosticArray;
 use formation_msgs::formation_msgs::GradientTerms;
 use formation_msgs::geometry_msgs::WrenchStamped;
-use formation_msgs::tf2_msgs::TFMessage;
-use formation_msgs::visualization_msgs::MarkerArray;
 use formation_msgs::RosMessage;
 use ros_shell::names::{self, agent_topic};
 use ros_shell::node::ClockMode;
 use ros_shell::{qos, Discovery, Shell, Sub, TickClock};
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -95,21 +92,15 @@ impl Outputs {
 
 /// `world_node`'s recorder: the MCAP file and/or the live view, the gradient-term
 /// subscriptions (only with a file: the live view shows states, odometry, wrenches, the clock,
-/// the statuses and the tool topics, and adds no DDS reader to the run) and the tool taps.
+/// the statuses and the tool topics, and adds no DDS reader to the run). The world hands it
+/// every message it builds (states, odometry, the tool topics: [`WorldRecorder::put`]), whether
+/// or not it sends that message on DDS, so recording costs the run no extra DDS traffic.
 ///
 /// Recording never stops the run: a write error is logged once, recording stops, and
 /// [`WorldRecorder::finish`] returns the error.
 pub struct WorldRecorder {
     rec: Recorder,
     terms_subs: Vec<Sub<GradientTerms>>,
-    /// Taps on the world's own tool topics (`/tf`, `/world/markers`, `/diagnostics`).
-    tf_sub: Sub<TFMessage>,
-    markers_sub: Sub<MarkerArray>,
-    diagnostics_sub: Sub<DiagnosticArray>,
-    /// The stamp of the world's current tick.
-    now: Cell<Time>,
-    /// Per tool topic (`/tf`, markers, diagnostics): the newest stamp recorded.
-    tools_last: [Cell<Option<Time>>; 3],
     topics: Topics,
     clock: TickClock,
     ticks: u64,
@@ -118,7 +109,7 @@ pub struct WorldRecorder {
 }
 
 impl WorldRecorder {
-    /// Creates the file, subscribes to every agent's gradient terms and taps the tool topics.
+    /// Creates the file and subscribes to every agent's gradient terms.
     pub fn open(path: &Path, s: &Scenario, mode: ClockMode, sh: &mut Shell) -> Result<Self> {
         let out = Outputs {
             record: Some(path.to_path_buf()),
@@ -128,7 +119,7 @@ impl WorldRecorder {
     }
 
     /// Opens the file and/or starts the live view of `out`; with a file, subscribes to every
-    /// agent's gradient terms; taps the tool topics.
+    /// agent's gradient terms.
     pub fn open_outputs(
         out: &Outputs,
         s: &Scenario,
@@ -172,23 +163,10 @@ impl WorldRecorder {
                 terms_subs.push(sh.subscription(t, terms_qos())?);
             }
         }
-        let tool_qos = || {
-            let mut q = qos::tools();
-            q.history = ros_shell::ros2_client::qos::History::KeepLast { depth: TERMS_DEPTH };
-            q
-        };
-        let tf_sub = sh.subscription(names::TF, tool_qos())?;
-        let markers_sub = sh.subscription(names::MARKERS, tool_qos())?;
-        let diagnostics_sub = sh.subscription(names::DIAGNOSTICS, tool_qos())?;
         log::info!("/world: recording every topic to {}", rec.describe());
         Ok(WorldRecorder {
             rec,
             terms_subs,
-            tf_sub,
-            markers_sub,
-            diagnostics_sub,
-            now: Cell::new(Time::default()),
-            tools_last: Default::default(),
             clock,
             ticks: s.ticks(),
             terms_recorded: RefCell::new(vec![0; topics.ids.len()]),
@@ -203,7 +181,6 @@ impl WorldRecorder {
 
     /// The world is at `stamp`: writes what the reorder window no longer holds back.
     pub fn advance(&self, stamp: Time) {
-        self.now.set(stamp);
         let _ = self.rec.advance(stamp);
     }
 
@@ -218,10 +195,8 @@ impl WorldRecorder {
         }
     }
 
-    /// Records every gradient-term message that has arrived, and what the world's own tool
-    /// topics carried (call after each wake-up).
+    /// Records every gradient-term message that has arrived (call after each wake-up).
     pub fn drain_terms(&self) {
-        self.drain_tools();
         for (i, sub) in self.terms_subs.iter().enumerate() {
             let msgs = match sub.take_all() {
                 Ok(m) => m,
@@ -237,43 +212,6 @@ impl WorldRecorder {
                 }
             }
         }
-    }
-
-    fn drain_tools(&self) {
-        let now = self.now.get();
-        let seen = |k: usize, stamp: Time| {
-            let last = &self.tools_last[k];
-            last.set(Some(last.get().map_or(stamp, |t| t.max(stamp))));
-        };
-        if let Ok(v) = self.tf_sub.take_all() {
-            for m in v {
-                let stamp = m.transforms.first().map_or(now, |t| t.header.stamp);
-                self.put(&self.tf_sub.topic, &m, stamp);
-                seen(0, stamp);
-            }
-        }
-        if let Ok(v) = self.markers_sub.take_all() {
-            for m in v {
-                let stamp = m.markers.first().map_or(now, |t| t.header.stamp);
-                self.put(&self.markers_sub.topic, &m, stamp);
-                seen(1, stamp);
-            }
-        }
-        if let Ok(v) = self.diagnostics_sub.take_all() {
-            for m in v {
-                self.put(&self.diagnostics_sub.topic, &m, m.header.stamp);
-                seen(2, m.header.stamp);
-            }
-        }
-    }
-
-    /// Whether every tool topic that carried anything has carried the final state (the world
-    /// publishes each enabled one at the final tick).
-    fn tools_complete(&self) -> bool {
-        let end = self.clock.stamp(self.ticks);
-        self.tools_last
-            .iter()
-            .all(|l| l.get().is_none_or(|t| t >= end))
     }
 
     /// What the start-up handshake must also wait for: a writer of every terms topic (when
@@ -300,13 +238,12 @@ impl WorldRecorder {
         loop {
             self.drain_terms();
             // Without a file nothing subscribes to the terms.
-            let complete = (self.terms_subs.is_empty()
+            let complete = self.terms_subs.is_empty()
                 || self
                     .terms_recorded
                     .borrow()
                     .iter()
-                    .all(|&c| c >= self.ticks))
-                && self.tools_complete();
+                    .all(|&c| c >= self.ticks);
             if complete || Instant::now() >= deadline {
                 break;
             }

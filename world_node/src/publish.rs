@@ -223,12 +223,16 @@ impl WorldNode {
         if heard[2 * n] {
             self.clock_pub.publish(Clock { clock: stamp })?;
         }
-        // The recorder taps /tf with a reader of this participant, which the graph check
-        // does not see: while recording /tf always goes out.
-        let tf = heard[2 * n + 1] || rec.is_some();
-        self.viz
-            .borrow_mut()
-            .publish(&self.sh.params, w, &self.clock, self.mode.as_str(), tf)?;
+        // The recorder gets the tool messages straight from `viz` (no DDS reader of our own).
+        let tf = heard[2 * n + 1];
+        self.viz.borrow_mut().publish(
+            &self.sh.params,
+            w,
+            &self.clock,
+            self.mode.as_str(),
+            tf,
+            rec,
+        )?;
         Ok(())
     }
 

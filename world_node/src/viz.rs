@@ -23,6 +23,7 @@ use formation_msgs::builtin_interfaces::Time;
 use formation_msgs::diagnostic_msgs::DiagnosticArray;
 use formation_msgs::tf2_msgs::TFMessage;
 use formation_msgs::visualization_msgs::MarkerArray;
+use formation_record::node::WorldRecorder;
 use formation_record::tools;
 /// The messages themselves are built in `formation_record::tools`, shared with the live view
 /// and the in-process recording.
@@ -104,6 +105,8 @@ impl Viz {
 
     /// Publishes what is due at the world's current tick (every topic at the final state);
     /// `/tf` only when `tf_read` (some process reads it: it goes out every tick by default).
+    /// With a recorder, every message that is due goes to it too (`/tf` also when no one
+    /// reads it on DDS).
     pub fn publish(
         &mut self,
         params: &ParamStore,
@@ -111,6 +114,7 @@ impl Viz {
         clock: &TickClock,
         mode: &str,
         tf_read: bool,
+        rec: Option<&WorldRecorder>,
     ) -> Result<()> {
         let t0 = Instant::now();
         if params.generation() != self.generation {
@@ -125,18 +129,31 @@ impl Viz {
         let k = w.tick();
         let due = |e: Option<u64>| e.is_some_and(|n| k.is_multiple_of(n) || w.done());
         let stamp = clock.stamp(k);
-        if due(self.every[0]) && tf_read {
-            self.tf.publish(self.tf_message(w, stamp))?;
-            self.counts[0] += 1;
+        if due(self.every[0]) && (tf_read || rec.is_some()) {
+            let m = self.tf_message(w, stamp);
+            if let Some(rec) = rec {
+                rec.put(&self.tf.topic, &m, stamp);
+            }
+            if tf_read {
+                self.tf.publish(m)?;
+                self.counts[0] += 1;
+            }
         }
         if due(self.every[1]) {
             let m = self.marker_array(w, stamp);
             self.first_markers = false;
+            if let Some(rec) = rec {
+                rec.put(&self.markers.topic, &m, stamp);
+            }
             self.markers.publish(m)?;
             self.counts[1] += 1;
         }
         if due(self.every[2]) {
-            self.diagnostics.publish(diagnostic_array(w, stamp, mode))?;
+            let m = diagnostic_array(w, stamp, mode);
+            if let Some(rec) = rec {
+                rec.put(&self.diagnostics.topic, &m, stamp);
+            }
+            self.diagnostics.publish(m)?;
             self.counts[2] += 1;
         }
         self.spent += t0.elapsed();
