@@ -36,14 +36,29 @@ pub struct Tools {
 /// The topics [`Tools`] writes.
 pub const TOPICS: [&str; 3] = [names::TF, names::MARKERS, names::DIAGNOSTICS];
 
+/// `world_node`'s default rate of `/world/markers` [Hz of simulation time] (`/tf`: every tick).
+pub const MARKERS_HZ: f64 = 10.0;
+/// `world_node`'s default rate of `/diagnostics` [Hz of simulation time].
+pub const DIAGNOSTICS_HZ: f64 = 10.0;
+
+/// A rate [Hz of simulation time] as "every this many ticks" (`None`: off, a rate <= 0; at
+/// most every tick).
+pub fn decimation(rate_hz: f64, control_rate: f64) -> Option<u64> {
+    if rate_hz <= 0.0 {
+        None
+    } else {
+        Some(((control_rate / rate_hz).round() as u64).max(1))
+    }
+}
+
 impl Tools {
     /// The default rates of `world_node`: `/tf` every tick, markers and diagnostics at 10 Hz.
     pub fn new(s: &Scenario) -> Tools {
         let control_rate = 1.0 / s.control_period;
-        let every = |hz: f64| ((control_rate / hz.min(control_rate)).round() as u64).max(1);
+        let every = |hz: f64| decimation(hz, control_rate).unwrap_or(1);
         Tools {
             frames: s.agents.iter().map(|a| names::agent_node(a.id)).collect(),
-            every: [1, every(10.0), every(10.0)],
+            every: [1, every(MARKERS_HZ), every(DIAGNOSTICS_HZ)],
             first_markers: true,
         }
     }

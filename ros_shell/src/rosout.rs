@@ -164,7 +164,12 @@ fn publish(writer: &Publisher<Log>, name: &str, e: &Entry) {
 /// Whether a record goes to `/rosout` at all, from the atomics alone (no lock, no formatting):
 /// the logger asks this for every record of every thread.
 pub fn wanted(level: log::Level, target: &str) -> bool {
-    level <= max_level() && (EXTERNAL.load(Ordering::Relaxed) || !is_external(target))
+    passes(level, target, max_level(), EXTERNAL.load(Ordering::Relaxed))
+}
+
+/// A record at `level` from `target` under the level filter `max` and `--enable-external-lib-logs`.
+fn passes(level: log::Level, target: &str, max: log::LevelFilter, external: bool) -> bool {
+    level <= max && (external || !is_external(target))
 }
 
 /// Hands one record to `/rosout` (called by the process logger for every record it logs).
@@ -228,7 +233,7 @@ pub fn attach(writer: Publisher<Log>, name: String, settings: Settings) {
     };
     for e in kept
         .iter()
-        .filter(|e| (settings.external || !is_external(&e.target)) && e.level <= settings.level)
+        .filter(|e| passes(e.level, &e.target, settings.level, settings.external))
     {
         publish(&writer, &name, e);
     }

@@ -27,7 +27,7 @@ use formation_record::node::WorldRecorder;
 use formation_record::tools;
 /// The messages themselves are built in `formation_record::tools`, shared with the live view
 /// and the in-process recording.
-use formation_record::tools::diagnostic_array;
+use formation_record::tools::{decimation, diagnostic_array};
 use ros_shell::params::{Param, ParamStore, Value};
 use ros_shell::{names, qos, Pub, Shell, TickClock};
 use std::time::{Duration, Instant};
@@ -38,12 +38,12 @@ pub fn declare_params(store: &mut ParamStore, control_rate: f64) {
         ("tf_rate", control_rate, "/tf (world -> agent_<id>)"),
         (
             "markers_rate",
-            10.0,
+            tools::MARKERS_HZ,
             "/world/markers (visualization_msgs/MarkerArray)",
         ),
         (
             "diagnostics_rate",
-            10.0,
+            tools::DIAGNOSTICS_HZ,
             "/diagnostics (the six spec margins)",
         ),
     ] {
@@ -58,15 +58,6 @@ pub fn declare_params(store: &mut ParamStore, control_rate: f64) {
             )
             .range(0.0, 1000.0),
         );
-    }
-}
-
-/// Publishes every `every` ticks (`None`: off).
-fn decimation(rate_hz: f64, control_rate: f64) -> Option<u64> {
-    if rate_hz <= 0.0 {
-        None
-    } else {
-        Some(((control_rate / rate_hz).round() as u64).max(1))
     }
 }
 
