@@ -144,11 +144,11 @@ fn read(dir: &Path, name: &str) -> String {
 /// The documented cause of a failed secure start, and only it: for each agent whose start-up
 /// timed out, what it missed, when every missing item is an endpoint of the run's own
 /// participants (`reader of /agent_3/incoming_terms`, `writers of /agent_1/incoming_terms: 2
-/// of 3`, `writer of /world/states`). Empty when any agent's start-up failed another way
+/// of 3`, `writer of /world/states`, `writer of /world/status`). Empty when any agent's start-up failed another way
 /// (something else missing, no agent timed out, a panic), so such a run fails at once.
 fn unmet_pairs(out: &Path) -> Vec<(u32, String)> {
     let own_topic = |t: &str| {
-        t == "/world/states"
+        t.starts_with("/world/")
             || t.strip_prefix("/agent_")
                 .and_then(|r| r.split_once('/'))
                 .and_then(|(id, _)| id.parse::<u32>().ok())
@@ -208,6 +208,14 @@ fn only_a_pair_of_the_runs_own_participants_that_never_met_is_retried() {
         &format!("{timed_out}writer of /world/states\n"),
     );
     assert_eq!(unmet_pairs(&dir).len(), 1);
+    // The world's endpoints are the run's own too (a failed start on 2026-12-18 missed these).
+    put(
+        "agent_3.log",
+        &format!(
+            "{timed_out}writer of /world/states; reader of /agent_3/wrench; writer of /world/status\n"
+        ),
+    );
+    assert_eq!(unmet_pairs(&dir).len(), 3);
     // Anything else is not the documented cause.
     put(
         "agent_3.log",
