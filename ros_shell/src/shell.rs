@@ -7,7 +7,7 @@ use crate::{params, ports, qos, ros_args, security, watchdog};
 use anyhow::{anyhow, bail, Context as _, Result};
 use formation_msgs::RosMessage;
 use ros2_client::dds::rustdds::{
-    self, mio1, DomainParticipantStatusEvent, LostReason, RTPSEntity, StatusEvented,
+    self, mio1, DomainParticipantStatusEvent, LostReason, RTPSEntity, StatusEvented, GUID,
 };
 use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
@@ -433,30 +433,26 @@ impl Shell {
     }
 
     /// Every remote reader and writer the DDS discovery database holds now, by topic.
+    ///
+    /// Only GUIDs and topic names are copied out of the database (the vendored RustDDS's
+    /// `discovered_*_topics`): a full snapshot copies every endpoint's QoS too, which at 64
+    /// participants made the start-up polls the largest CPU cost of a node.
     pub fn discovery(&self) -> Discovery {
         let dp = self.context.domain_participant();
         let mut d = Discovery::default();
-        for w in dp.discovered_writers() {
-            let guid = w.writer_proxy.remote_writer_guid;
-            let p = prefix_of(&guid);
-            if p == self.own_prefix || self.gone.contains(&p) {
-                continue;
+        let live = |guid: &GUID| {
+            let p = prefix_of(guid);
+            p != self.own_prefix && !self.gone.contains(&p)
+        };
+        for (guid, topic) in dp.discovered_writer_topics() {
+            if live(&guid) {
+                d.writers.entry(topic).or_default().push(guid);
             }
-            d.writers
-                .entry(w.publication_topic_data.topic_name.clone())
-                .or_default()
-                .push(guid);
         }
-        for r in dp.discovered_readers() {
-            let guid = r.reader_proxy.remote_reader_guid;
-            let p = prefix_of(&guid);
-            if p == self.own_prefix || self.gone.contains(&p) {
-                continue;
+        for (guid, topic) in dp.discovered_reader_topics() {
+            if live(&guid) {
+                d.readers.entry(topic).or_default().push(guid);
             }
-            d.readers
-                .entry(r.subscription_topic_data.topic_name().clone())
-                .or_default()
-                .push(guid);
         }
         d
     }
