@@ -16,6 +16,10 @@ export FORMATION_CHECK_RUNS="$PWD/target/check-runs"
 rm -rf "$FORMATION_CHECK_RUNS" && mkdir -p "$FORMATION_CHECK_RUNS"
 cargo build --release --workspace --all-targets "${features[@]}"
 cargo test --release --workspace "${features[@]}"
+# The vendored RustDDS (a [patch.crates-io] source, not a workspace member): the unit tests of
+# its `formation patch` changes (docs/upstream/), built apart in target/vendor-rustdds.
+CARGO_TARGET_DIR=target/vendor-rustdds cargo test --release --locked \
+  --manifest-path vendor/rustdds/Cargo.toml --lib -- formation_patch
 
 if ! compgen -G "tests/python/test_*.py" >/dev/null; then
   echo "tests/run.sh: no Python tests in tests/python"

@@ -243,3 +243,45 @@ fn campaign_prints_writes_json_and_draws() {
     assert_eq!(&png[1..4], b"PNG");
     assert!(dir.join("campaign.svg").is_file());
 }
+
+#[test]
+fn launch_refuses_more_participants_than_rtps_gives_one_host() {
+    let dir = tmp("rtps120");
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("n128.yaml");
+    let gen = formation()
+        .args([
+            "generate",
+            "--agents",
+            "128",
+            "--obstacles",
+            "0",
+            "--seed",
+            "3",
+            "--out",
+        ])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert_eq!(
+        gen.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&gen.stderr)
+    );
+    let out = formation()
+        .arg("launch")
+        .arg(&f)
+        .arg("--out")
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("needs 129 DDS participants") && err.contains("at most 120 per domain"),
+        "{err}"
+    );
+    // refused before anything started
+    assert!(!dir.join("run").join("logs").join("world.log").exists());
+}

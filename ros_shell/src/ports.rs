@@ -23,6 +23,24 @@ pub fn domain_ports(domain: u16) -> std::ops::RangeInclusive<u32> {
     base..=base + 249
 }
 
+/// How many DDS participants one host can hold in one domain: RTPS 2.5, 9.6.2.3 (default port
+/// numbers) gives participant ids 0..=119 (RustDDS, Fast DDS and Cyclone DDS all stop there),
+/// since domain d + 1's ports begin where participant 120's would.
+pub const PARTICIPANTS_PER_HOST: usize = 120;
+
+/// Refuses a plan that starts more than [`PARTICIPANTS_PER_HOST`] participants of one domain on
+/// this host (the ones past it would fail one by one at start-up with RustDDS's "Could not find
+/// free ParticipantId").
+pub fn check_participants_per_host(what: &str, participants: usize) -> Result<()> {
+    if participants > PARTICIPANTS_PER_HOST {
+        anyhow::bail!(
+            "{what} needs {participants} DDS participants on this host, and RTPS gives one host at most {PARTICIPANTS_PER_HOST} per domain (participant ids 0-119, RTPS 2.5 section 9.6.2.3; any other ROS 2 process on the domain takes one too): run at most {} agents per host (the agents of a team can run on several hosts of one network, docs/distributed.md)",
+            PARTICIPANTS_PER_HOST - 1
+        );
+    }
+    Ok(())
+}
+
 /// This machine's ephemeral port range (`/proc/sys/net/ipv4/ip_local_port_range`), from which
 /// the kernel gives every unbound sending socket its port; `None` if it cannot be read.
 pub fn ephemeral_ports() -> Option<std::ops::RangeInclusive<u32>> {
@@ -164,6 +182,18 @@ pub fn open_participant(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn more_participants_than_rtps_ports_are_refused_up_front() {
+        assert!(check_participants_per_host("this run", PARTICIPANTS_PER_HOST).is_ok());
+        let e = check_participants_per_host("this run", 129)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("129 DDS participants") && e.contains("at most 120"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn a_domain_clashes_only_when_its_ports_meet_the_ephemeral_range() {

@@ -8,15 +8,21 @@ Runs inside a private network namespace (test_heartbeats.py starts it with `unsh
    discovery writers match its readers, which never acknowledge anything: they lag for good;
 3. captures the loopback interface for a few seconds (an AF_PACKET socket, so root) and counts
    the HEARTBEAT submessages of the nodes' built-in discovery writers, by destination: the mute
-   participant's port, or any other.
+   participant's port (by writer), or any other.
 
-RTPS lets a writer send its periodic HEARTBEAT to the readers that have not acknowledged
-everything; the vendored RustDDS (docs/upstream/rustdds-heartbeat-to-all.md) does so. Upstream
-RustDDS 0.15.1 sends it to every matched reader whenever one lags, so each participant that
-is up to date gets a copy of every HEARTBEAT meant for the mute one, and answers it.
+What the vendored RustDDS does (docs/upstream/rustdds-heartbeat-to-all.md,
+rustdds-dcpstopic.md), and upstream RustDDS 0.15.1 does not:
 
-Writes a JSON result: heartbeats to the mute participant, to the others, and what the launcher
-did. Python standard library only.
+* a writer's periodic HEARTBEAT goes to the readers that have not acknowledged everything
+  (upstream: to every matched reader whenever one lags, so each participant that is up to date
+  gets a copy of every HEARTBEAT meant for the mute one, and answers it);
+* a writer that never wrote a sample sends no periodic HEARTBEAT (upstream: 10 a second to a
+  reader that has not acknowledged; the participant-message writer is one);
+* nothing is written on DCPSTopic (upstream: one sample per endpoint created), so that writer
+  never wrote either and the mute participant's topic reader gets no HEARTBEAT.
+
+Writes a JSON result: heartbeats to the mute participant by writer, to the others, and what the
+launcher did. Python standard library only.
 """
 
 import argparse
@@ -86,11 +92,12 @@ def heartbeats(datagram):
 
 
 def capture(seconds, mute_port):
-    """HEARTBEATs of the discovery writers seen on lo: (to the mute port, to any other)."""
+    """HEARTBEATs of the discovery writers seen on lo: to the mute port by writer entity id
+    (hex), and to any other port in all."""
     s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
     s.bind(("lo", 0))
     s.settimeout(0.2)
-    to_mute = to_others = 0
+    to_mute, to_others = {f"{w:08x}": 0 for w in DISCOVERY_WRITERS}, 0
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         try:
@@ -104,11 +111,13 @@ def capture(seconds, mute_port):
             continue
         ihl = (ip[0] & 15) * 4
         (dport,) = struct.unpack(">H", ip[ihl + 2:ihl + 4])
-        n = sum(1 for w in heartbeats(ip[ihl + 8:]) if w in DISCOVERY_WRITERS)
-        if dport == mute_port:
-            to_mute += n
-        else:
-            to_others += n
+        for w in heartbeats(ip[ihl + 8:]):
+            if w not in DISCOVERY_WRITERS:
+                continue
+            if dport == mute_port:
+                to_mute[f"{w:08x}"] += 1
+            else:
+                to_others += 1
     s.close()
     return to_mute, to_others
 

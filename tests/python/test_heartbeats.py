@@ -1,14 +1,17 @@
-"""A writer's periodic HEARTBEAT goes to the readers that lag, not to every reader (issue 18).
+"""Discovery's HEARTBEATs go only where something lags, and DCPSTopic stays silent (issue 18).
 
 tests/python/heartbeat_probe.py starts a realtime paper run (five DDS participants) in a private
 network namespace, announces a participant whose discovery readers never acknowledge anything,
 and counts on loopback, for three seconds, the HEARTBEATs of the nodes' built-in discovery
 writers by destination. Upstream RustDDS 0.15.1 sends each of them to every matched reader while
-one lags: 5 participants x 4 writers x 10 per second to the mute one, and a copy to each of the
-other participants, which answer with an ACKNACK; at 64 participants that storm was most of the
-start-up traffic (docs/upstream/rustdds-heartbeat-to-all.md). With the vendored patch
-(vendor/rustdds, `formation patch`) only the lagging reader gets them. Measured without the
-patch: 600 to the mute participant and 3000 to the others; with it: 600 and 0.
+one lags, and heartbeats from writers that never wrote a sample and from DCPSTopic (one sample
+per endpoint created): at 64 participants that storm was most of the start-up traffic
+(docs/upstream/rustdds-heartbeat-to-all.md, rustdds-dcpstopic.md). The vendored patches
+(vendor/rustdds, `formation patch`) remove each; each assertion below fails without its patch.
+Measured: with every patch, 150 from each SEDP writer to the mute participant, none from the
+participant-message and DCPSTopic writers, none to the others; with the HEARTBEAT targeting
+removed (the other two not yet written), 600 to the mute participant and 3000 to the others;
+with the never-written and DCPSTopic patches removed, 150 from each of the four writers.
 
 Needs root, `unshare`, `ip` and the release binaries; skipped with the reason where any is
 missing, except under CI=true, where it fails.
@@ -23,6 +26,9 @@ from guards import run_missing, skip_or_fail
 
 REPO = Path(__file__).resolve().parents[2]
 PROBE = Path(__file__).resolve().parent / "heartbeat_probe.py"
+# The built-in writers' entity ids, as heartbeat_probe.py keys them.
+PUBLICATIONS, SUBSCRIPTIONS, TOPICS, PARTICIPANT_MESSAGE = (
+    "000003c2", "000004c2", "000002c2", "000200c2")
 NETNS = ('ip link set lo up && ip link set lo multicast on && '
          'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 
@@ -47,12 +53,22 @@ def test_periodic_heartbeats_go_only_to_the_reader_that_lags(tmp_path):
     assert p.returncode == 0 and result.exists(), f"the probe failed ({p.returncode}){detail}"
     r = json.loads(result.read_text())
     assert r["launcher_exit"] == 0, f"formation launch exited {r['launcher_exit']}{detail}"
-    print(f"HEARTBEATs of the discovery writers in 3 s: {r['to_mute']} to the lagging "
-          f"participant, {r['to_others']} to the others")
-    # Five participants, four discovery writers each, every 100 ms while the reader lags.
-    assert r["to_mute"] >= 100, f"the lagging participant got {r['to_mute']} HEARTBEATs{detail}"
+    mute = r["to_mute"]
+    sedp = mute[PUBLICATIONS] + mute[SUBSCRIPTIONS]
+    print(f"HEARTBEATs of the discovery writers in 3 s: to the lagging participant {mute}, "
+          f"to the others {r['to_others']}")
+    # Five participants, two SEDP writers each with announcements, every 100 ms while the
+    # reader lags.
+    assert sedp >= 100, f"the lagging participant got {sedp} SEDP HEARTBEATs{detail}"
     # A participant that is up to date may get one now and then (an endpoint announced in the
     # window); a copy of every one is the upstream behaviour.
-    assert r["to_others"] <= r["to_mute"] // 10, (
-        f"{r['to_others']} HEARTBEATs went to participants that lag in nothing "
-        f"({r['to_mute']} to the one that does): every reader gets them{detail}")
+    assert r["to_others"] <= sedp // 10, (
+        f"{r['to_others']} HEARTBEATs went to participants that lag in nothing ({sedp} to the "
+        f"one that does): every reader gets them{detail}")
+    # Never written: nothing to lag behind in (upstream: 10 a second each).
+    assert mute[PARTICIPANT_MESSAGE] == 0, (
+        f"{mute[PARTICIPANT_MESSAGE]} HEARTBEATs of a participant-message writer that never "
+        f"wrote a sample{detail}")
+    # Nothing is written on DCPSTopic, so its writer heartbeats nobody (upstream: one sample
+    # per endpoint, and the HEARTBEATs for them).
+    assert mute[TOPICS] == 0, f"{mute[TOPICS]} HEARTBEATs of the DCPSTopic writer{detail}"
