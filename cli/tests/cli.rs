@@ -279,7 +279,9 @@ fn launch_refuses_more_participants_than_rtps_gives_one_host() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_ne!(out.status.code(), Some(0), "{err}");
     assert!(
-        err.contains("needs 129 DDS participants") && err.contains("at most 120 per domain"),
+        err.contains("needs 129 DDS participants")
+            && err.contains("at most 120 per domain")
+            && err.contains("at most 119 agents"),
         "{err}"
     );
     // refused before anything started

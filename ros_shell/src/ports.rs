@@ -28,14 +28,16 @@ pub fn domain_ports(domain: u16) -> std::ops::RangeInclusive<u32> {
 /// since domain d + 1's ports begin where participant 120's would.
 pub const PARTICIPANTS_PER_HOST: usize = 120;
 
-/// Refuses a plan that starts more than [`PARTICIPANTS_PER_HOST`] participants of one domain on
-/// this host (the ones past it would fail one by one at start-up with RustDDS's "Could not find
-/// free ParticipantId").
-pub fn check_participants_per_host(what: &str, participants: usize) -> Result<()> {
+/// Refuses a plan of `agents` agent participants and `others` more (the world, a monitor) that
+/// needs more than [`PARTICIPANTS_PER_HOST`] participants of one domain on this host (the ones
+/// past it would fail one by one at start-up with RustDDS's "Could not find free
+/// ParticipantId").
+pub fn check_participants_per_host(what: &str, agents: usize, others: usize) -> Result<()> {
+    let participants = agents + others;
     if participants > PARTICIPANTS_PER_HOST {
         anyhow::bail!(
-            "{what} needs {participants} DDS participants on this host, and RTPS gives one host at most {PARTICIPANTS_PER_HOST} per domain (participant ids 0-119, RTPS 2.5 section 9.6.2.3; any other ROS 2 process on the domain takes one too): run at most {} agents per host (the agents of a team can run on several hosts of one network, docs/distributed.md)",
-            PARTICIPANTS_PER_HOST - 1
+            "{what} needs {participants} DDS participants on this host ({agents} agents and {others} more), and RTPS gives one host at most {PARTICIPANTS_PER_HOST} per domain (participant ids 0-119, RTPS 2.5 section 9.6.2.3; any other ROS 2 process on the domain takes one too): run at most {} agents per host (the agents of a team can run on several hosts of one network, docs/distributed.md)",
+            PARTICIPANTS_PER_HOST.saturating_sub(others)
         );
     }
     Ok(())
@@ -185,12 +187,14 @@ mod tests {
 
     #[test]
     fn more_participants_than_rtps_ports_are_refused_up_front() {
-        assert!(check_participants_per_host("this run", PARTICIPANTS_PER_HOST).is_ok());
-        let e = check_participants_per_host("this run", 129)
+        assert!(check_participants_per_host("this run", PARTICIPANTS_PER_HOST - 1, 1).is_ok());
+        let e = check_participants_per_host("this run", 118, 3)
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("129 DDS participants") && e.contains("at most 120"),
+            e.contains("121 DDS participants")
+                && e.contains("at most 120")
+                && e.contains("at most 117 agents"),
             "{e}"
         );
     }
