@@ -399,12 +399,20 @@ def run(plant, s, args):
                 sub.callback(got[0])
 
     def spin_until(deadline):
+        # The plant applies a wrench only at a period boundary, so it sleeps to the deadline and
+        # takes what came once, there. Waking the executor for every sample instead (a
+        # spin_once per wrench, 8 a tick with 8 agents) held every body on the fail-safe
+        # wrench for 150-790 of 4000 ticks on a slow 2-core machine (ring8; none since). One
+        # spin_once a boundary still serves the node's services and graph events.
         while not STOP:
             left = deadline - time.monotonic()
             if left <= 0:
-                return
-            rclpy.spin_once(node, timeout_sec=min(left, 0.05))
-            drain()
+                break
+            time.sleep(min(left, 0.05))
+        if STOP:
+            return
+        rclpy.spin_once(node, timeout_sec=0)
+        drain()
 
     def stamp_of(k):
         ns = round(k * s["period"] * 1e9)
