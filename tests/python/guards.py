@@ -1,12 +1,21 @@
-"""What the Python tests share: whether CI is running, and how a test that cannot run says so
-(skipped with the reason by hand, failed under CI=true, where nothing may be skipped)."""
+"""What the Python tests share: whether CI is running, how a test that cannot run says so
+(skipped with the reason by hand, failed under CI=true, where nothing may be skipped), and how a
+probe script runs a `formation launch` in a private network namespace."""
 
+import json
 import os
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 IN_CI = os.environ.get("CI") == "true"
+
+# `sh -c NETNS prog args...`: a private network namespace whose loopback carries multicast.
+NETNS = ('ip link set lo up && ip link set lo multicast on && '
+         'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 
 
 def skip_or_fail(why, what):
@@ -42,3 +51,21 @@ def run_missing(repo, binaries, modules):
         except Exception as e:  # ImportError, or a broken native library
             why.append(f"cannot import {mod}: {e}")
     return why
+
+
+def run_probe(probe, repo, out, result, extra=(), timeout=180, what="the probe"):
+    """Runs the Python script `probe` in a private network namespace with `--repo --out
+    --result` and `extra`. The probe starts a `formation launch` (output in OUT.launcher.log)
+    and writes `result`, JSON with the launcher's `launcher_exit`. Fails the test when the
+    probe or the launch failed; returns the result and the tails of both logs (`detail`, for
+    the caller's own assertion messages)."""
+    cmd = ["unshare", "-n", "sh", "-c", NETNS, sys.executable, str(probe), "--repo", str(repo),
+           *extra, "--out", str(out), "--result", str(result)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    log = Path(str(out) + ".launcher.log")
+    detail = (f"\n--- probe stderr\n{p.stderr[-4000:]}\n--- launcher\n"
+              f"{log.read_text()[-3000:] if log.exists() else ''}")
+    assert p.returncode == 0 and Path(result).exists(), f"{what} failed ({p.returncode}){detail}"
+    data = json.loads(Path(result).read_text())
+    assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
+    return data, detail

@@ -17,20 +17,15 @@ Needs root, `unshare`, `ip` and the release binaries; skipped with the reason wh
 missing, except under CI=true, where it fails.
 """
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-from guards import run_missing, skip_or_fail
+from guards import run_missing, run_probe, skip_or_fail
 
 REPO = Path(__file__).resolve().parents[2]
 PROBE = Path(__file__).resolve().parent / "heartbeat_probe.py"
 # The built-in writers' entity ids, as heartbeat_probe.py keys them.
 PUBLICATIONS, SUBSCRIPTIONS, TOPICS, PARTICIPANT_MESSAGE = (
     "000003c2", "000004c2", "000002c2", "000200c2")
-NETNS = ('ip link set lo up && ip link set lo multicast on && '
-         'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 
 skip_or_fail(run_missing(REPO, ("formation", "world_node", "agent_node"), ("yaml",)),
              "heartbeat targeting test")
@@ -43,16 +38,8 @@ def test_periodic_heartbeats_go_only_to_the_reader_that_lags(tmp_path):
     doc["simulation"]["t_final"] = 9.0  # start-up, one second, three seconds of capture
     scenario = tmp_path / "paper9.yaml"
     scenario.write_text(yaml.safe_dump(doc))
-    out, result = tmp_path / "run", tmp_path / "probe.json"
-    cmd = ["unshare", "-n", "sh", "-c", NETNS, sys.executable, str(PROBE), "--repo", str(REPO),
-           "--scenario", str(scenario), "--out", str(out), "--result", str(result)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
-    log = Path(str(out) + ".launcher.log")
-    detail = (f"\n--- probe stderr\n{p.stderr[-3000:]}\n--- launcher\n"
-              f"{log.read_text()[-3000:] if log.exists() else ''}")
-    assert p.returncode == 0 and result.exists(), f"the probe failed ({p.returncode}){detail}"
-    r = json.loads(result.read_text())
-    assert r["launcher_exit"] == 0, f"formation launch exited {r['launcher_exit']}{detail}"
+    r, detail = run_probe(PROBE, REPO, tmp_path / "run", tmp_path / "probe.json",
+                          ["--scenario", str(scenario)])
     mute = r["to_mute"]
     sedp = mute[PUBLICATIONS] + mute[SUBSCRIPTIONS]
     print(f"HEARTBEATs of the discovery writers in 3 s: to the lagging participant {mute}, "

@@ -21,18 +21,15 @@ import csv
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 PROBE = Path(__file__).resolve().parent / "interop_probe.py"
-from guards import run_missing, skip_or_fail
+from guards import run_missing, run_probe, skip_or_fail
 AGENTS = [1, 2, 3, 4]
 NODES = ["/world"] + [f"/agent_{i}" for i in AGENTS]
-NETNS = ('ip link set lo up && ip link set lo multicast on && '
-         'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 
 
 skip_or_fail(run_missing(REPO, ("formation", "world_node", "agent_node"),
@@ -134,15 +131,8 @@ PROBE_RUNS = 6
 def _probe(mode, tmp, attempt=1):
     out = tmp / f"run-{mode}-{attempt}"
     result = tmp / f"probe-{mode}-{attempt}.json"
-    cmd = ["unshare", "-n", "sh", "-c", NETNS, sys.executable, str(PROBE),
-           "--repo", str(REPO), "--mode", mode, "--out", str(out), "--result", str(result)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    launcher_log = Path(str(out) + ".launcher.log")
-    detail = (f"\n--- probe stderr\n{p.stderr[-4000:]}\n--- launcher\n"
-              f"{launcher_log.read_text()[-3000:] if launcher_log.exists() else ''}")
-    assert p.returncode == 0 and result.exists(), f"the {mode} probe failed ({p.returncode}){detail}"
-    data = json.loads(result.read_text())
-    assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
+    data, detail = run_probe(PROBE, REPO, out, result, ["--mode", mode], timeout=300,
+                             what=f"the {mode} probe")
     why = _discovery_failure(data)
     if why and attempt < PROBE_RUNS:
         # docs/ros2.md, 'Known issue': Fast DDS (rclpy) now and then misses some of the run's

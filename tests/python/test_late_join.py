@@ -17,17 +17,14 @@ skipped with the reason where any is missing, except under CI=true, where it fai
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
-from guards import run_missing, skip_or_fail
+from guards import NETNS, run_missing, run_probe, skip_or_fail
 
 REPO = Path(__file__).resolve().parents[2]
 PROBE = Path(__file__).resolve().parent / "late_join_probe.py"
-NETNS = ('ip link set lo up && ip link set lo multicast on && '
-         'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 AGENTS = [1, 2, 3, 4]
 READY, RUNNING = 1, 2  # formation_msgs/msg/NodeStatus
 
@@ -47,16 +44,8 @@ def probe(tmp_path_factory):
     doc["simulation"]["t_final"] = 8.0  # long enough to join at 5 s and see a few seconds more
     scenario = tmp / "paper8.yaml"
     scenario.write_text(yaml.safe_dump(doc))
-    out, result = tmp / "run", tmp / "probe.json"
-    cmd = ["unshare", "-n", "sh", "-c", NETNS, sys.executable, str(PROBE), "--repo", str(REPO),
-           "--scenario", str(scenario), "--out", str(out), "--result", str(result)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
-    log = Path(str(out) + ".launcher.log")
-    detail = (f"\n--- probe stderr\n{p.stderr[-3000:]}\n--- launcher\n"
-              f"{log.read_text()[-3000:] if log.exists() else ''}")
-    assert p.returncode == 0 and result.exists(), f"the probe failed ({p.returncode}){detail}"
-    data = json.loads(result.read_text())
-    assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
+    data, detail = run_probe(PROBE, REPO, tmp / "run", tmp / "probe.json",
+                             ["--scenario", str(scenario)])
     assert data["joined_at"] is not None, f"/clock never reached 5 s{detail}"
     data["detail"] = detail
     return data

@@ -36,8 +36,6 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 SHARE = Path(sys.prefix) / "share"
-NETNS = ('ip link set lo up && ip link set lo multicast on && '
-         'ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 PROBE_NAME = "type_hash_probe"
 AGENTS = [1, 2, 3, 4]  # config/paper.yaml
 NODES = ["/world"] + [f"/agent_{i}" for i in AGENTS]
@@ -129,7 +127,7 @@ if __name__ == "__main__":
 
 # ------------------------------------------------------------------ the tests
 
-from guards import run_missing, skip_or_fail  # noqa: E402
+from guards import run_missing, run_probe, skip_or_fail  # noqa: E402
 
 
 def _missing():
@@ -191,15 +189,7 @@ def expected(tmp_path_factory):
 
 def _run(tmp, attempt=1):
     out, result = tmp / f"run-{attempt}", tmp / f"probe-{attempt}.json"
-    cmd = ["unshare", "-n", "sh", "-c", NETNS, sys.executable, str(Path(__file__).resolve()),
-           "--repo", str(REPO), "--out", str(out), "--result", str(result)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    log = Path(str(out) + ".launcher.log")
-    detail = (f"\n--- probe stderr\n{p.stderr[-3000:]}\n--- launcher\n"
-              f"{log.read_text()[-2000:] if log.exists() else ''}")
-    assert p.returncode == 0 and result.exists(), f"the probe failed ({p.returncode}){detail}"
-    data = json.loads(result.read_text())
-    assert data["launcher_exit"] == 0, f"formation launch exited {data['launcher_exit']}{detail}"
+    data, detail = run_probe(Path(__file__).resolve(), REPO, out, result, timeout=120)
     topics = {e["topic"][2:] for e in data["endpoints"] if e["topic"].startswith("rt/")}
     missing = REQUIRED_TOPICS - topics
     if missing and attempt < PROBE_RUNS:
