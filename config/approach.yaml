@@ -1,5 +1,6 @@
 # Three agents in a row whose formation brings the two outer ones together: agents 1 and 3 start
-# 8 m apart, beyond 1.5 x their sensing radius (7.5 m), and end 4 m apart, inside it (5 m).
+# 8 m apart, beyond the 1.2 x their sensing radius (6 m) at which agents open a line, and end 4 m
+# apart, inside the sensing radius (5 m).
 # Distributed, each agent writes its gradient terms only to the agents near it
 # (docs/distributed.md, "Lines"): agents 1 and 3 open their lines to each other during the run,
 # and sense each other from t ~ 11 s on. tests/tests/distributed.rs checks that the run is

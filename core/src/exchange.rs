@@ -31,7 +31,15 @@ pub fn senders_to(s: &Scenario, me: usize, obs: &[Observation]) -> Vec<usize> {
 /// near, a team of N does not announce N^2 endpoints at start-up (64 agents would announce
 /// ~4400, past the 4096 samples a RustDDS SEDP reader holds while it repairs a gap: the
 /// announcements lost there are never repaired, docs/distributed.md "Start-up at scale").
-pub const CONTACT_FACTOR: f64 = 1.5;
+///
+/// 1.2 rather than 1.5: every open line is an endpoint that 64 participants' discovery keeps
+/// and matches, and more lines open during a run the farther they reach. The benchmark's
+/// lattice of 64 holds 882 lines at start-up instead of 1492 and runs 43 ticks/s instead of
+/// 30-33 (docs/benchmarks.md, "Fewer endpoints"). The 0.2 d_j margin is what a line has to be
+/// matched in before its first term: 1 m at the usual d = 5 m, 100 ms of discovery at a closing
+/// speed of 10 m/s. A term sent before the match is lost and sent again (lockstep) or missed
+/// for a tick (realtime), never used wrongly.
+pub const CONTACT_FACTOR: f64 = 1.2;
 
 /// The agents (indices, not j) within [`CONTACT_FACTOR`] x d_j of agent j: the ones it keeps a
 /// line to. A superset of [`audience`].
@@ -74,13 +82,14 @@ mod tests {
         }
         // 64 x 63 = 4032 lines if every agent had one to every other.
         assert!(lines < 64 * 63 / 2, "{lines} lines");
-        // An agent far away gets no line, one within 1.5 d_j does.
+        // An agent far away gets no line, one within CONTACT_FACTOR x d_j does.
         let mut far = obs.clone();
-        far[1].x[0] = far[0].x[0] + 1.49 * s.agents[0].sensing_radius;
+        let d = s.agents[0].sensing_radius;
+        far[1].x[0] = far[0].x[0] + (CONTACT_FACTOR - 0.01) * d;
         far[1].x[1] = far[0].x[1];
         far[1].x[2] = far[0].x[2];
         assert!(contacts(&s, 0, &far).contains(&1));
-        far[1].x[0] = far[0].x[0] + 1.51 * s.agents[0].sensing_radius;
+        far[1].x[0] = far[0].x[0] + (CONTACT_FACTOR + 0.01) * d;
         assert!(!contacts(&s, 0, &far).contains(&1));
     }
 

@@ -19,7 +19,10 @@ rustdds-dcpstopic.md), and upstream RustDDS 0.15.1 does not:
 * a writer that never wrote a sample sends no periodic HEARTBEAT (upstream: 10 a second to a
   reader that has not acknowledged; the participant-message writer is one);
 * nothing is written on DCPSTopic (upstream: one sample per endpoint created), so that writer
-  never wrote either and the mute participant's topic reader gets no HEARTBEAT.
+  never wrote either and the mute participant's topic reader gets no HEARTBEAT;
+* a participant announces itself every second while new participants appear (the mute one is
+  new), rather than every 10 s (rustdds-spdp-startup.md). The capture counts each participant's
+  SPDP announcements (distinct sequence numbers).
 
 Writes a JSON result: heartbeats to the mute participant by writer, to the others, and what the
 launcher did. Python standard library only.
@@ -38,6 +41,8 @@ ETH_P_ALL = 0x0003
 PACKET_OUTGOING = 4
 # The built-in discovery writers: SEDP publications, subscriptions, topics; participant message.
 DISCOVERY_WRITERS = {0x000003C2, 0x000004C2, 0x000002C2, 0x000200C2}
+# The SPDP writer (participant announcements).
+SPDP_WRITER = 0x000100C2
 SUB_HEARTBEAT, SUB_INFO_TS, SUB_DATA = 0x07, 0x09, 0x15
 
 
@@ -74,30 +79,37 @@ def spdp_announcement(prefix, port, lease_s=30):
             + struct.pack("<BBH", SUB_DATA, 0x05, len(body)) + body)
 
 
-def heartbeats(datagram):
-    """The writer entity ids of the HEARTBEAT submessages of an RTPS datagram."""
+def submessages(datagram):
+    """(heartbeats, announcements) of an RTPS datagram: the writer entity ids of its HEARTBEAT
+    submessages, and the sequence numbers of its SPDP DATA (one per announcement, whatever the
+    destination)."""
     if datagram[:4] != b"RTPS":
-        return []
-    found, i = [], 20
+        return [], []
+    beats, spdp, i = [], [], 20
     while i + 4 <= len(datagram):
         sid, flags = datagram[i], datagram[i + 1]
-        (length,) = struct.unpack("<H" if flags & 1 else ">H", datagram[i + 2:i + 4])
+        end = "<" if flags & 1 else ">"
+        (length,) = struct.unpack(end + "H", datagram[i + 2:i + 4])
         body = datagram[i + 4:i + 4 + length] if length else datagram[i + 4:]
         if sid == SUB_HEARTBEAT and len(body) >= 8:
-            found.append(struct.unpack(">I", body[4:8])[0])
+            beats.append(struct.unpack(">I", body[4:8])[0])
+        if sid == SUB_DATA and len(body) >= 20 and struct.unpack(">I", body[8:12])[0] == SPDP_WRITER:
+            spdp.append(struct.unpack(end + "iI", body[12:20]))
         if length == 0:
             break
         i += 4 + length
-    return found
+    return beats, spdp
 
 
 def capture(seconds, mute_port):
     """HEARTBEATs of the discovery writers seen on lo: to the mute port by writer entity id
-    (hex), and to any other port in all."""
+    (hex), and to any other port in all; and the SPDP announcements by participant (GUID
+    prefix, hex)."""
     s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
     s.bind(("lo", 0))
     s.settimeout(0.2)
     to_mute, to_others = {f"{w:08x}": 0 for w in DISCOVERY_WRITERS}, 0
+    announced = {}
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         try:
@@ -111,7 +123,11 @@ def capture(seconds, mute_port):
             continue
         ihl = (ip[0] & 15) * 4
         (dport,) = struct.unpack(">H", ip[ihl + 2:ihl + 4])
-        for w in heartbeats(ip[ihl + 8:]):
+        rtps = ip[ihl + 8:]
+        beats, spdp = submessages(rtps)
+        if spdp:
+            announced.setdefault(rtps[8:20].hex(), set()).update(spdp)
+        for w in beats:
             if w not in DISCOVERY_WRITERS:
                 continue
             if dport == mute_port:
@@ -119,7 +135,7 @@ def capture(seconds, mute_port):
             else:
                 to_others += 1
     s.close()
-    return to_mute, to_others
+    return to_mute, to_others, {p: len(sns) for p, sns in announced.items()}
 
 
 def main():
@@ -156,7 +172,8 @@ def main():
             mute.sendto(spdp_announcement(prefix, port), ("239.255.0.1", 7400))
             time.sleep(0.1)
         time.sleep(1.0)  # matched everywhere
-        result["to_mute"], result["to_others"] = capture(a.seconds, port)
+        result["to_mute"], result["to_others"], result["spdp"] = capture(a.seconds, port)
+        result["spdp"].pop(prefix.hex(), None)
         result["mute_port"] = port
     finally:
         result["launcher_exit"] = launcher.wait(timeout=120)

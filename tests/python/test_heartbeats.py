@@ -12,6 +12,9 @@ Measured: with every patch, 150 from each SEDP writer to the mute participant, n
 participant-message and DCPSTopic writers, none to the others; with the HEARTBEAT targeting
 removed (the other two not yet written), 600 to the mute participant and 3000 to the others;
 with the never-written and DCPSTopic patches removed, 150 from each of the four writers.
+The same window counts each participant's SPDP announcements: a new participant (the mute one)
+makes each announce itself every second for 3 s (rustdds-spdp-startup.md): 2 each in the
+window with the patch, 0 without.
 
 Needs root, `unshare`, `ip` and the release binaries; skipped with the reason where any is
 missing, except under CI=true, where it fails.
@@ -59,3 +62,11 @@ def test_periodic_heartbeats_go_only_to_the_reader_that_lags(tmp_path):
     # Nothing is written on DCPSTopic, so its writer heartbeats nobody (upstream: one sample
     # per endpoint, and the HEARTBEATs for them).
     assert mute[TOPICS] == 0, f"{mute[TOPICS]} HEARTBEATs of the DCPSTopic writer{detail}"
+    # A new participant (the mute one) came 1.3 s before the window: every participant of the
+    # run announces itself every second until 3 s after it (upstream: every 10 s, so at most
+    # one announcement each in 3 s).
+    spdp = r["spdp"]
+    print(f"SPDP announcements in 3 s, by participant: {sorted(spdp.values())}")
+    assert len(spdp) == 5 and min(spdp.values()) >= 2, (
+        f"SPDP announcements in 3 s {spdp}: not every participant of the run announced itself "
+        f"at least twice while a new one appeared{detail}")

@@ -173,8 +173,8 @@ fn lockstep_generated_scenario_with_the_safety_layer_reproduces_the_simulator() 
 
 #[test]
 fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
-    // config/approach.yaml: agents 1 and 3 start beyond each other's contact distance (1.5 d =
-    // 7.5 m: no line between them at start-up) and come within sensing range (5 m) during the
+    // config/approach.yaml: agents 1 and 3 start beyond each other's contact distance (1.2 d =
+    // 6 m: no line between them at start-up) and come within sensing range (5 m) during the
     // run, so each opens its line to the other mid-run and their terms travel on it.
     let out = lockstep_run("approach", &APPROACH);
     assert_converged(&summary(&out), 1e-3);
