@@ -35,10 +35,10 @@ pub fn senders_to(s: &Scenario, me: usize, obs: &[Observation]) -> Vec<usize> {
 /// 1.2 rather than 1.5: every open line is an endpoint that 64 participants' discovery keeps
 /// and matches, and more lines open during a run the farther they reach. The benchmark's
 /// lattice of 64 holds 882 lines at start-up instead of 1492 and runs 43 ticks/s instead of
-/// 30-33 (docs/benchmarks.md, "Fewer endpoints"). The 0.2 d_j margin is what a line has to be
-/// matched in before its first term: 1 m at the usual d = 5 m, 100 ms of discovery at a closing
-/// speed of 10 m/s. A term sent before the match is lost and sent again (lockstep) or missed
-/// for a tick (realtime), never used wrongly.
+/// 30-33 (docs/benchmarks.md, "Fewer samples, fewer endpoints"). The 0.2 d_j margin is what
+/// a line has to be matched in before its first term: 1 m at d = 5 m, 100 ms of discovery at
+/// a closing speed of 10 m/s. A term sent before the match is lost and sent again (lockstep)
+/// or missed for a tick (realtime), never used wrongly.
 pub const CONTACT_FACTOR: f64 = 1.2;
 
 /// The agents (indices, not j) within [`CONTACT_FACTOR`] x d_j of agent j: the ones it keeps a
