@@ -227,8 +227,8 @@ fn truncated(s: &Scenario, ticks: u64) -> Scenario {
 
 /// A random domain in 1..=232 whose ports lie outside this machine's ephemeral port range
 /// ([`ros_shell::ports::domain_port_clash`]; 100..=200 if that range cannot be read or leaves none).
-/// Inside it a node can find its port taken and open a second participant
-/// (`ros_shell::ports::open_participant`): the start-up it measures would include that.
+/// Inside it a node can find its RTPS port taken by chance and listen on another, so that
+/// runs would differ in their ports.
 fn pick_domain() -> u16 {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

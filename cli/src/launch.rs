@@ -417,12 +417,6 @@ pub fn run(args: LaunchArgs) -> anyhow::Result<i32> {
         );
     }
     let monitor = args.monitor || mujoco;
-    // the agents, the world (or the MuJoCo plant), the monitor
-    ros_shell::ports::check_participants_per_host(
-        "this run",
-        s.agents.len(),
-        1 + usize::from(monitor),
-    )?;
     let world_bin = bin_dir.join("world_node");
     let agent_bin = bin_dir.join("agent_node");
     let monitor_bin = bin_dir.join("monitor_node");

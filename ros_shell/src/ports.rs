@@ -1,19 +1,28 @@
-//! The UDP ports of a ROS domain, and a DDS participant that listens on the port it announces.
+//! The UDP ports of a ROS domain, and what a node's DDS participant listens on.
 //!
-//! RTPS gives domain d the ports 7400 + 250 d to 7400 + 250 d + 249. RustDDS 0.15.1 takes the
-//! first participant id p whose discovery port (7410 + 250 d + 2 p) it can bind, then wants
-//! the user-traffic port 7411 + 250 d + 2 p. When another socket holds that port, it listens
-//! on any free port instead but still announces the wanted one (`DiscoveredWriterData::new`
-//! builds the locator from the participant id). The peers then send everything for that
-//! participant's readers, and the repair requests for its reliable writers, to a socket that
-//! nobody reads: a node that is never heard from. Any process's sending sockets take ports
-//! from the ephemeral range (Linux: 32768-60999, domains 101-214), so there it happens by
-//! chance; below it, only a process that binds such a port by hand causes it.
-//! [`open_participant`] checks for the clash and opens another participant instead.
+//! RTPS gives domain d the ports 7400 + 250 d to 7400 + 250 d + 249: participant id p has
+//! the discovery port 7410 + 250 d + 2 p and the user-traffic port 7411 + 250 d + 2 p, for
+//! p in 0..=119. RustDDS takes the first id whose discovery port it can bind. Two cases leave
+//! a participant on other ports, and the vendored RustDDS announces the ports it bound in
+//! both (docs/upstream/rustdds-past-the-port-map.md; upstream 0.15.1 announced its writers on
+//! the id's user-traffic port, so a node whose port another socket held was never heard
+//! from):
+//! * another socket holds the id's user-traffic port: any process's sending sockets take
+//!   ports from the ephemeral range (Linux: 32768-60999, domains 101-214), so there it
+//!   happens by chance;
+//! * all 120 ids of the domain are taken on this host (more than 120 participants): the
+//!   participant gets the id [`PAST_PORT_MAP`] and ports of the system's choosing.
+//!
+//! [`log_participant_ports`] says which, in the node's log.
 
-use anyhow::Result;
+use ros2_client::dds::rustdds;
 use ros2_client::Context;
 use std::collections::HashSet;
+
+/// The participant id of a participant that found all of its domain's RTPS ids taken on this
+/// host and listens on ports of the system's choosing (vendored RustDDS,
+/// `PARTICIPANT_ID_PAST_PORT_MAP`).
+pub const PAST_PORT_MAP: u16 = rustdds::PARTICIPANT_ID_PAST_PORT_MAP;
 
 /// The UDP ports RTPS gives ROS domain `domain` on this host: 7400 + 250 d and the 250 after
 /// it (port base 7400, domain gain 250; the multicast ports, then two unicast ports per
@@ -21,26 +30,6 @@ use std::collections::HashSet;
 pub fn domain_ports(domain: u16) -> std::ops::RangeInclusive<u32> {
     let base = 7400 + 250 * u32::from(domain);
     base..=base + 249
-}
-
-/// How many DDS participants one host can hold in one domain: RTPS 2.5, 9.6.2.3 (default port
-/// numbers) gives participant ids 0..=119 (RustDDS, Fast DDS and Cyclone DDS all stop there),
-/// since domain d + 1's ports begin where participant 120's would.
-pub const PARTICIPANTS_PER_HOST: usize = 120;
-
-/// Refuses a plan of `agents` agent participants and `others` more (the world, a monitor) that
-/// needs more than [`PARTICIPANTS_PER_HOST`] participants of one domain on this host (the ones
-/// past it would fail one by one at start-up with RustDDS's "Could not find free
-/// ParticipantId").
-pub fn check_participants_per_host(what: &str, agents: usize, others: usize) -> Result<()> {
-    let participants = agents + others;
-    if participants > PARTICIPANTS_PER_HOST {
-        anyhow::bail!(
-            "{what} needs {participants} DDS participants on this host ({agents} agents and {others} more), and RTPS gives one host at most {PARTICIPANTS_PER_HOST} per domain (participant ids 0-119, RTPS 2.5 section 9.6.2.3; any other ROS 2 process on the domain takes one too): run at most {} agents per host (the agents of a team can run on several hosts of one network, docs/distributed.md)",
-            PARTICIPANTS_PER_HOST.saturating_sub(others)
-        );
-    }
-    Ok(())
 }
 
 /// This machine's ephemeral port range (`/proc/sys/net/ipv4/ip_local_port_range`), from which
@@ -56,7 +45,7 @@ pub fn ephemeral_ports() -> Option<std::ops::RangeInclusive<u32>> {
 
 /// Why a participant of `domain` can find its port taken here by chance, if it can: the
 /// domain's ports lie inside the ephemeral range, from which every process's sending sockets
-/// take theirs ([`open_participant`] then opens another; docs/distributed.md, "Gotchas").
+/// take theirs (the participant then listens on another port; docs/distributed.md, "Gotchas").
 pub fn domain_port_clash(domain: u16) -> Option<String> {
     port_clash_with(domain, &ephemeral_ports()?)
 }
@@ -104,19 +93,13 @@ pub fn socket_inodes() -> Option<HashSet<u64>> {
     )
 }
 
-/// Whether this process has an IPv4 UDP socket bound to `port` that is not among `before`
-/// (socket inodes, [`socket_inodes`] taken earlier): one it opened since. The sockets
+/// Whether this process has an IPv4 UDP socket bound to `port`: the sockets
 /// `/proc/self/net/udp` lists on that local port, against this process's own. `None` if
 /// either cannot be read.
-pub fn holds_new_udp_port(port: u32, before: &HashSet<u64>) -> Option<bool> {
+pub fn holds_udp_port(port: u32) -> Option<bool> {
     let table = std::fs::read_to_string("/proc/self/net/udp").ok()?;
-    let on_port = udp_inodes(&table, port);
     let mine = socket_inodes()?;
-    Some(
-        on_port
-            .iter()
-            .any(|i| mine.contains(i) && !before.contains(i)),
-    )
+    Some(udp_inodes(&table, port).iter().any(|i| mine.contains(i)))
 }
 
 /// The inodes of the sockets bound to local port `port` in a `/proc/net/udp` table (columns:
@@ -135,69 +118,36 @@ fn udp_inodes(table: &str, port: u32) -> Vec<u64> {
         .collect()
 }
 
-/// How many participants [`open_participant`] opens, at most, looking for one that got its
-/// user-traffic port.
-pub const TRIES: usize = 4;
-
-/// A participant (a ros2-client [`Context`], made by `make`) on `domain` that listens on the
-/// user-traffic port it announces: a socket it opened holds the port of its participant id
-/// (a socket of this process that was there before, e.g. of a participant left behind, does
-/// not count). While another socket holds that port, the new participant stays open, so that
-/// the next one takes another id (the lowest free) and its ports; the ones left behind are
-/// dropped (each tells its peers it is gone) once one got its port. After [`TRIES`] the last
-/// one is used, with an error in the log. `node` names the node in the log.
-pub fn open_participant(
-    node: &str,
-    domain: u16,
-    mut make: impl FnMut() -> Result<Context>,
-) -> Result<Context> {
-    let mut left_behind = Vec::new();
-    loop {
-        let before = socket_inodes().unwrap_or_default();
-        let context = make()?;
-        let pid = context.domain_participant().participant_id();
-        let port = user_unicast_port(domain, pid);
-        match holds_new_udp_port(port, &before) {
-            Some(false) => {}
-            Some(true) => return Ok(context),
-            None => {
-                log::debug!(
-                    "{node}: /proc/self cannot be read: the DDS port {port} is not checked"
-                );
-                return Ok(context);
-            }
-        }
-        let clash = domain_port_clash(domain).map_or(String::new(), |m| format!("; {m}"));
-        if left_behind.len() + 1 >= TRIES {
-            log::error!(
-                "{node}: DDS participant {pid} on domain {domain} could not bind its user-traffic port {port} (another socket holds it), and {TRIES} participants in a row fared the same; it announces that port all the same (RustDDS 0.15.1), so its peers' repair requests and samples may be lost and this node may never be heard from{clash}"
-            );
-            return Ok(context);
-        }
-        log::warn!(
-            "{node}: DDS participant {pid} on domain {domain} could not bind its user-traffic port {port} (another socket holds it) but would announce it (RustDDS 0.15.1); opening another participant{clash}"
+/// Logs the DDS participant `context` of node `node` on `domain` got: its id, and, when it
+/// does not listen on its id's RTPS user-traffic port (another socket holds that port, or
+/// the id is [`PAST_PORT_MAP`]), that it listens on others and announces those. Either is
+/// harmless with the vendored RustDDS; the line says why a capture shows other ports.
+pub fn log_participant_ports(node: &str, domain: u16, context: &Context) {
+    let pid = context.domain_participant().participant_id();
+    if pid >= PAST_PORT_MAP {
+        log::info!(
+            "{node}: DDS participant past the RTPS port map: all {PAST_PORT_MAP} participant ids of domain {domain} are taken on this host, so it listens on ports of the system's choosing and announces those (peers find it through multicast discovery)"
         );
-        left_behind.push(context);
+        return;
+    }
+    let port = user_unicast_port(domain, pid);
+    match holds_udp_port(port) {
+        Some(true) => log::debug!("{node}: DDS participant {pid} on domain {domain}"),
+        Some(false) => {
+            let clash = domain_port_clash(domain).map_or(String::new(), |m| format!("; {m}"));
+            log::info!(
+                "{node}: DDS participant {pid} on domain {domain}: another socket holds its RTPS user-traffic port {port}, so it listens on a port of the system's choosing and announces that one{clash}"
+            );
+        }
+        None => log::debug!(
+            "{node}: DDS participant {pid} on domain {domain} (/proc/self cannot be read: its ports are not checked)"
+        ),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn more_participants_than_rtps_ports_are_refused_up_front() {
-        assert!(check_participants_per_host("this run", PARTICIPANTS_PER_HOST - 1, 1).is_ok());
-        let e = check_participants_per_host("this run", 118, 3)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("121 DDS participants")
-                && e.contains("at most 120")
-                && e.contains("at most 117 agents"),
-            "{e}"
-        );
-    }
 
     #[test]
     fn a_domain_clashes_only_when_its_ports_meet_the_ephemeral_range() {
@@ -241,15 +191,17 @@ mod tests {
     }
 
     #[test]
-    fn only_a_socket_opened_since_counts_as_holding_the_port() {
-        let before = socket_inodes().expect("read /proc/self/fd");
+    fn a_socket_of_this_process_holds_its_port() {
         let mine = std::net::UdpSocket::bind("0.0.0.0:0").expect("bind any port");
         let port = u32::from(mine.local_addr().expect("local address").port());
-        assert_eq!(holds_new_udp_port(port, &before), Some(true));
-        // Already there before (a participant left behind, another context): not new.
-        let now = socket_inodes().expect("read /proc/self/fd");
-        assert_eq!(holds_new_udp_port(port, &now), Some(false));
+        assert_eq!(holds_udp_port(port), Some(true));
         drop(mine);
-        assert_eq!(holds_new_udp_port(port, &before), Some(false));
+        assert_eq!(holds_udp_port(port), Some(false));
+    }
+
+    #[test]
+    fn the_id_past_the_port_map_is_the_first_without_rtps_ports() {
+        assert!(domain_ports(0).contains(&user_unicast_port(0, PAST_PORT_MAP - 1)));
+        assert!(!domain_ports(0).contains(&user_unicast_port(0, PAST_PORT_MAP)));
     }
 }

@@ -128,13 +128,11 @@ impl Shell {
         crate::type_hash::register();
         // DDS Security when ROS_SECURITY_ENABLE=true (docs/security.md); an error if it is
         // asked for and cannot be had, never a silently insecure participant.
-        let context = ports::open_participant(&fqn, domain, || {
-            let (opts, sec) =
-                security::context_options(ContextOptions::new().domain_id(domain), &fqn)?;
-            Context::with_options(opts).map_err(|e| {
-                anyhow!("cannot create the DDS participant on domain {domain}{sec}: {e:?}")
-            })
+        let (opts, sec) = security::context_options(ContextOptions::new().domain_id(domain), &fqn)?;
+        let context = Context::with_options(opts).map_err(|e| {
+            anyhow!("cannot create the DDS participant on domain {domain}{sec}: {e:?}")
         })?;
+        ports::log_participant_ports(&fqn, domain, &context);
         let base_name = ros.node_name(default_name);
         let ns = ros.namespace();
         let node_name =

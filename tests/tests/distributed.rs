@@ -12,8 +12,8 @@
 //! * a generated scenario on which the safety layer acts a thousand times is bit-identical to
 //!   the simulator, `safety.csv` included; two generated scenarios hold every safety spec in
 //!   realtime;
-//! * a node whose DDS port another socket holds opens another participant, and the run is
-//!   still exact.
+//! * a node whose DDS port another socket holds listens on another, and the run is still
+//!   exact; so is a run whose nodes all find the domain's 120 RTPS participant ids taken.
 
 use formation_tests::*;
 use std::path::PathBuf;
@@ -491,12 +491,28 @@ fn socket_inside(host: &netns::Host, port: u16) -> std::net::UdpSocket {
     .expect("the binding thread")
 }
 
+/// The logs of a run's nodes (`logs/*.log`), by file name.
+fn node_logs(out: &std::path::Path) -> Vec<(String, String)> {
+    let mut logs: Vec<(String, String)> = std::fs::read_dir(out.join("logs"))
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+        .map(|e| {
+            let text = std::fs::read_to_string(e.path()).unwrap();
+            (e.file_name().to_string_lossy().into_owned(), text)
+        })
+        .collect();
+    logs.sort();
+    logs
+}
+
 #[test]
-fn a_node_whose_dds_port_is_taken_opens_another_participant_and_the_run_is_exact() {
+fn a_node_whose_dds_port_is_taken_listens_on_another_and_the_run_is_exact() {
     // The cause of the "never heard from" start-ups (docs/distributed.md, "Gotchas"): another
     // socket on the user-traffic port of participant 0 (7400 + 250 d + 11, domain 3: 8161).
-    // RustDDS would listen elsewhere but announce 8161; the node that gets id 0 must see that,
-    // open another participant, and the run must go as if nothing happened.
+    // RustDDS listens elsewhere; upstream it still announced 8161 for its writers, so their
+    // readers' repair requests went to the other socket and the node was never heard from.
+    // The vendored RustDDS announces the port it bound: the run goes as if nothing happened.
     let sim = simulate("paper");
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
     let host = netns::Host::new("squat");
@@ -511,27 +527,52 @@ fn a_node_whose_dds_port_is_taken_opens_another_participant_and_the_run_is_exact
         .args(["--domain", "3", "--startup-timeout", "30"]);
     let o = run_bounded(&mut c, Duration::from_secs(120), "formation launch");
     assert!(o.status.success(), "{}", text(&o));
-    let mut warned = Vec::new();
-    for e in std::fs::read_dir(out.join("logs")).unwrap().flatten() {
-        let log = std::fs::read_to_string(e.path()).unwrap();
-        // Only port 8161 is taken: a node meets it at most once, and its next participant
-        // gets its port (a check that always said "not held" would try 4 and give up).
-        let met: Vec<&str> = log
-            .lines()
-            .filter(|l| l.contains("could not bind its user-traffic port"))
-            .collect();
-        assert!(met.len() <= 1, "{log}");
-        if let Some(line) = met.first() {
-            assert!(
-                line.contains("port 8161") && line.contains("opening another participant"),
-                "{log}"
-            );
-            warned.push(e.file_name());
-        }
+    // The node that got participant id 0 met the taken port (so the test tested something).
+    let met: Vec<String> = node_logs(&out)
+        .into_iter()
+        .filter(|(_, log)| {
+            log.lines().any(|l| {
+                l.contains("DDS participant 0 on domain 3: another socket holds its RTPS user-traffic port 8161")
+            })
+        })
+        .map(|(name, _)| name)
+        .collect();
+    assert_eq!(met.len(), 1, "nodes that met the taken port 8161: {met:?}");
+    assert_converged(&summary(&out), 1e-3);
+    assert_same_trajectory(&out, &sim);
+}
+
+#[test]
+fn nodes_past_the_rtps_port_map_run_exactly() {
+    // RTPS gives a domain's participants on one host the ids 0-119 (their ports); a 130th
+    // participant has none (upstream RustDDS: "Could not find free ParticipantId"). Here other
+    // sockets hold all 120 discovery ports of domain 4, so every node of the run is past the
+    // port map: it listens on ports of the system's choosing, announces those, and the run is
+    // that of the simulator.
+    let sim = simulate("paper");
+    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    let host = netns::Host::new("pastmap");
+    host.ip("route add 224.0.0.0/4 dev lo");
+    let _held: Vec<_> = (0..120)
+        .map(|p| socket_inside(&host, 8410 + 2 * p))
+        .collect();
+    let out = scratch("past-port-map");
+    let mut c = host.command(bin("formation"));
+    c.arg("launch")
+        .arg(config("paper.yaml"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--domain", "4", "--startup-timeout", "30"]);
+    let o = run_bounded(&mut c, Duration::from_secs(120), "formation launch");
+    assert!(o.status.success(), "{}", text(&o));
+    let logs = node_logs(&out);
+    assert!(logs.len() >= 5, "{logs:?}");
+    for (name, log) in &logs {
+        assert!(
+            log.contains("DDS participant past the RTPS port map"),
+            "{name}: {log}"
+        );
     }
-    // At least one: a node that drops its participant 0 frees id 0 for a node starting later,
-    // which then meets the same port.
-    assert!(!warned.is_empty(), "no node saw the taken port 8161");
     assert_converged(&summary(&out), 1e-3);
     assert_same_trajectory(&out, &sim);
 }

@@ -73,7 +73,6 @@ pub fn run(
     setup: &Setup,
     clock: ClockMode,
 ) -> Result<Outcome> {
-    ros_shell::ports::check_participants_per_host(label, s.agents.len(), 1)?;
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let _ = std::fs::remove_file(dir.join("summary.json"));
