@@ -544,7 +544,7 @@ fn a_node_whose_dds_port_is_taken_listens_on_another_and_the_run_is_exact() {
 
 #[test]
 fn nodes_past_the_rtps_port_map_run_exactly() {
-    // RTPS gives a domain's participants on one host the ids 0-119 (their ports); a 130th
+    // RTPS gives a domain's participants on one host the ids 0-119 (their ports); a 121st
     // participant has none (upstream RustDDS: "Could not find free ParticipantId"). Here other
     // sockets hold all 120 discovery ports of domain 4, so every node of the run is past the
     // port map: it listens on ports of the system's choosing, announces those, and the run is
