@@ -49,9 +49,20 @@ static PAPER: OnceLock<PathBuf> = OnceLock::new();
 static HETERO: OnceLock<PathBuf> = OnceLock::new();
 static APPROACH: OnceLock<PathBuf> = OnceLock::new();
 
+/// The in-process run of `config/<name>.yaml`, once per test process: it is deterministic, and
+/// running it again would rewrite the folder while another test compares against it.
 fn simulate(name: &str) -> PathBuf {
-    let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
-    formation_tests::simulate(&config(&format!("{name}.yaml")), name, &[0])
+    static RUNS: Mutex<Vec<(String, PathBuf)>> = Mutex::new(Vec::new());
+    let mut runs = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, out)) = runs.iter().find(|(n, _)| n == name) {
+        return out.clone();
+    }
+    let out = {
+        let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+        formation_tests::simulate(&config(&format!("{name}.yaml")), name, &[0])
+    };
+    runs.push((name.to_string(), out.clone()));
+    out
 }
 
 fn assert_same_trajectory(distributed: &std::path::Path, in_process: &std::path::Path) {
