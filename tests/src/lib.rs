@@ -168,8 +168,29 @@ pub fn run_bounded(cmd: &mut Command, limit: Duration, what: &str) -> Output {
 
 /// `formation launch SCENARIO --out OUT EXTRA...` in a private network namespace.
 pub fn launch(scenario: &Path, out: &Path, extra: &[&str], limit: Duration) -> Output {
+    launch_with(netns(&bin("formation")), scenario, out, extra, limit)
+}
+
+/// [`launch`] in the network namespace of `host` (which a test has prepared, e.g. with
+/// sockets of its own) instead of a new one.
+pub fn launch_on(
+    host: &netns::Host,
+    scenario: &Path,
+    out: &Path,
+    extra: &[&str],
+    limit: Duration,
+) -> Output {
+    launch_with(host.command(bin("formation")), scenario, out, extra, limit)
+}
+
+fn launch_with(
+    mut c: Command,
+    scenario: &Path,
+    out: &Path,
+    extra: &[&str],
+    limit: Duration,
+) -> Output {
     register_for_check("run", out);
-    let mut c = netns(&bin("formation"));
     c.arg("launch")
         .arg(scenario)
         .arg("--out")

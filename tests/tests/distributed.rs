@@ -530,13 +530,13 @@ fn a_node_whose_dds_port_is_taken_listens_on_another_and_the_run_is_exact() {
     host.ip("route add 224.0.0.0/4 dev lo");
     let _squatter = socket_inside(&host, 8161);
     let out = scratch("squatted-port");
-    let mut c = host.command(bin("formation"));
-    c.arg("launch")
-        .arg(config("paper.yaml"))
-        .arg("--out")
-        .arg(&out)
-        .args(["--domain", "3", "--startup-timeout", "30"]);
-    let o = run_bounded(&mut c, Duration::from_secs(120), "formation launch");
+    let o = launch_on(
+        &host,
+        &config("paper.yaml"),
+        &out,
+        &["--domain", "3", "--startup-timeout", "30"],
+        Duration::from_secs(120),
+    );
     assert!(o.status.success(), "{}", text(&o));
     // The node that got participant id 0 met the taken port (so the test tested something).
     let met: Vec<String> = node_logs(&out)
@@ -568,13 +568,13 @@ fn nodes_past_the_rtps_port_map_run_exactly() {
         .map(|p| socket_inside(&host, 8410 + 2 * p))
         .collect();
     let out = scratch("past-port-map");
-    let mut c = host.command(bin("formation"));
-    c.arg("launch")
-        .arg(config("paper.yaml"))
-        .arg("--out")
-        .arg(&out)
-        .args(["--domain", "4", "--startup-timeout", "30"]);
-    let o = run_bounded(&mut c, Duration::from_secs(120), "formation launch");
+    let o = launch_on(
+        &host,
+        &config("paper.yaml"),
+        &out,
+        &["--domain", "4", "--startup-timeout", "30"],
+        Duration::from_secs(120),
+    );
     assert!(o.status.success(), "{}", text(&o));
     let logs = node_logs(&out);
     assert!(logs.len() >= 5, "{logs:?}");
