@@ -16,6 +16,7 @@ impl Wire {
         let t0 = Instant::now();
         let mut last_report = Instant::now();
         let mut last_check = Instant::now() - Duration::from_secs(1);
+        let mut spacing = Duration::ZERO;
         loop {
             check_stop()?;
             if let Some(end) = self.poll_world(a)? {
@@ -29,16 +30,17 @@ impl Wire {
             // Reading the discovery database copies every endpoint of every participant: often
             // at first, then less.
             let every = if t0.elapsed() < Duration::from_secs(2) {
-                50
+                Duration::from_millis(50)
             } else {
-                250
+                Duration::from_millis(250)
             };
-            if last_check.elapsed() < Duration::from_millis(every) {
+            if last_check.elapsed() < every.max(spacing) {
                 self.sh.wait(Duration::from_millis(20))?;
                 continue;
             }
             last_check = Instant::now();
             let missing = self.handshake_missing();
+            spacing = check_spacing(last_check.elapsed(), self.ids.len());
             if missing.is_empty() {
                 self.publish_status(NodeStatus::READY, 0, "");
                 self.sh.started();
@@ -69,6 +71,8 @@ impl Wire {
         }
     }
 
+    /// What this agent still waits for (empty: READY). Costs a copy of the GUID and topic
+    /// name of every endpoint of the domain (see [`check_spacing`]).
     pub(crate) fn handshake_missing(&self) -> Vec<String> {
         let d = self.sh.discovery();
         let mut missing = Vec::new();
@@ -115,5 +119,43 @@ impl Wire {
             missing.push(format!("writer of {t}"));
         }
         missing
+    }
+}
+
+/// The least time between two start-up checks of an agent in a team of `agents`, given
+/// what the last one took (`cost`, wall time).
+///
+/// A check copies every endpoint of the domain, so it costs O(N), and N agents checking at
+/// a fixed rate cost O(N^2) CPU: at 128 agents on two cores the checks every 250 ms were 40 %
+/// of all CPU during a start-up that was discovery-bound. Spaced by N x cost x
+/// [`CHECKS_SPACING`], all agents' checks together take about 1/`CHECKS_SPACING` of one core
+/// (the cost includes time the check was preempted or waited for the database's lock, which
+/// spaces them more on a busy machine), and never more than [`MAX_CHECK_SPACING`].
+pub(crate) fn check_spacing(cost: Duration, agents: usize) -> Duration {
+    cost.saturating_mul(u32::try_from(agents).unwrap_or(u32::MAX))
+        .saturating_mul(CHECKS_SPACING)
+        .min(MAX_CHECK_SPACING)
+}
+
+/// See [`check_spacing`]: the start-up checks of all agents take about a fifth of a core.
+const CHECKS_SPACING: u32 = 5;
+
+/// See [`check_spacing`]: an agent READY is seen at most this late.
+const MAX_CHECK_SPACING: Duration = Duration::from_secs(2);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checks_are_spaced_by_team_size_and_cost() {
+        let ms = Duration::from_millis;
+        // 4 agents, a 0.1 ms check: 2 ms (the 50-250 ms floor of the loop rules)
+        assert_eq!(check_spacing(Duration::from_micros(100), 4), ms(2));
+        // 128 agents, a 1.6 ms check: every ~1 s
+        assert_eq!(check_spacing(Duration::from_micros(1600), 128), ms(1024));
+        // a check that waited 300 ms (a lock, a preemption) does not stop the checks
+        assert_eq!(check_spacing(ms(300), 128), MAX_CHECK_SPACING);
+        assert_eq!(check_spacing(Duration::MAX, usize::MAX), MAX_CHECK_SPACING);
     }
 }
