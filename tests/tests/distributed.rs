@@ -17,17 +17,37 @@
 
 use formation_tests::*;
 use std::path::PathBuf;
-use std::sync::{Mutex, OnceLock};
+use std::sync::Mutex;
 use std::time::Duration;
 
 /// Lockstep runs take a second or two each; run them one at a time so that on a 2-core
 /// machine they do not starve each other (or the realtime test) of CPU.
 static CPU: Mutex<()> = Mutex::new(());
 
-/// One lockstep launch per scenario, shared by the tests that look at it.
-fn lockstep_run(name: &str, cell: &'static OnceLock<PathBuf>) -> PathBuf {
-    cell.get_or_init(|| {
+/// A folder made by `make` once per test process and `name`, shared by the tests that look at
+/// it: the runs are deterministic, and making one again would rewrite the folder while another
+/// test compares against it. `make` runs holding [`CPU`].
+fn once(
+    cache: &'static Mutex<Vec<(String, PathBuf)>>,
+    name: &str,
+    make: impl FnOnce() -> PathBuf,
+) -> PathBuf {
+    let mut made = cache.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, out)) = made.iter().find(|(n, _)| n == name) {
+        return out.clone();
+    }
+    let out = {
         let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+        make()
+    };
+    made.push((name.to_string(), out.clone()));
+    out
+}
+
+/// The lockstep `formation launch` of `config/<name>.yaml`, once per test process.
+fn lockstep_run(name: &str) -> PathBuf {
+    static LAUNCHES: Mutex<Vec<(String, PathBuf)>> = Mutex::new(Vec::new());
+    once(&LAUNCHES, name, || {
         let out = scratch(&format!("launch-{name}"));
         let o = launch(
             &config(&format!("{name}.yaml")),
@@ -42,27 +62,14 @@ fn lockstep_run(name: &str, cell: &'static OnceLock<PathBuf>) -> PathBuf {
         );
         out
     })
-    .clone()
 }
 
-static PAPER: OnceLock<PathBuf> = OnceLock::new();
-static HETERO: OnceLock<PathBuf> = OnceLock::new();
-static APPROACH: OnceLock<PathBuf> = OnceLock::new();
-
-/// The in-process run of `config/<name>.yaml`, once per test process: it is deterministic, and
-/// running it again would rewrite the folder while another test compares against it.
+/// The in-process run of `config/<name>.yaml`, once per test process.
 fn simulate(name: &str) -> PathBuf {
-    static RUNS: Mutex<Vec<(String, PathBuf)>> = Mutex::new(Vec::new());
-    let mut runs = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((_, out)) = runs.iter().find(|(n, _)| n == name) {
-        return out.clone();
-    }
-    let out = {
-        let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
+    static SIMULATIONS: Mutex<Vec<(String, PathBuf)>> = Mutex::new(Vec::new());
+    once(&SIMULATIONS, name, || {
         formation_tests::simulate(&config(&format!("{name}.yaml")), name, &[0])
-    };
-    runs.push((name.to_string(), out.clone()));
-    out
+    })
 }
 
 fn assert_same_trajectory(distributed: &std::path::Path, in_process: &std::path::Path) {
@@ -73,7 +80,7 @@ fn assert_same_trajectory(distributed: &std::path::Path, in_process: &std::path:
 
 #[test]
 fn lockstep_paper_converges_with_all_six_specs_held() {
-    let out = lockstep_run("paper", &PAPER);
+    let out = lockstep_run("paper");
     let s = summary(&out);
     assert_eq!(s["mode"], "distributed");
     assert_eq!(s["clock"], "lockstep");
@@ -94,7 +101,7 @@ fn lockstep_paper_converges_with_all_six_specs_held() {
 
 #[test]
 fn lockstep_paper_reproduces_the_in_process_simulator_bit_for_bit() {
-    let dist = lockstep_run("paper", &PAPER);
+    let dist = lockstep_run("paper");
     let sim = simulate("paper");
     assert_same_trajectory(&dist, &sim);
     // The summaries agree on everything but how the run was made; the distributed run also
@@ -131,7 +138,7 @@ fn lockstep_paper_reproduces_the_in_process_simulator_bit_for_bit() {
 
 #[test]
 fn lockstep_heterogeneous_converges_and_reproduces_the_simulator() {
-    let out = lockstep_run("heterogeneous", &HETERO);
+    let out = lockstep_run("heterogeneous");
     let s = summary(&out);
     assert_eq!(s["mode"], "distributed");
     assert_eq!(s["processes"], 6);
@@ -187,7 +194,7 @@ fn lockstep_lines_opened_mid_run_carry_the_terms_bit_for_bit() {
     // config/approach.yaml: agents 1 and 3 start beyond each other's contact distance (1.2 d =
     // 6 m: no line between them at start-up) and come within sensing range (5 m) during the
     // run, so each opens its line to the other mid-run and their terms travel on it.
-    let out = lockstep_run("approach", &APPROACH);
+    let out = lockstep_run("approach");
     assert_converged(&summary(&out), 1e-3);
     let sim = simulate("approach");
     assert_same_trajectory(&out, &sim);
@@ -487,6 +494,28 @@ wait $A; echo "a_exit=$?"; wait $B2; echo "b_exit=$?""#,
     assert_same_trajectory(&b, &sim_hetero);
 }
 
+/// A network namespace whose loopback carries multicast (DDS discovery between its processes).
+fn multicast_host(name: &str) -> netns::Host {
+    let host = netns::Host::new(name);
+    host.ip("route add 224.0.0.0/4 dev lo");
+    host
+}
+
+/// The paper scenario launched in `host` (prepared by the test) on ROS domain `domain`, into
+/// the scratch folder `out_name`; the launch must succeed.
+fn launch_paper_on(host: &netns::Host, domain: &str, out_name: &str) -> PathBuf {
+    let out = scratch(out_name);
+    let o = launch_on(
+        host,
+        &config("paper.yaml"),
+        &out,
+        &["--domain", domain, "--startup-timeout", "30"],
+        Duration::from_secs(120),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    out
+}
+
 /// A UDP socket bound to `port` inside `host`'s network namespace, as another process's
 /// socket would be: a thread enters the namespace, binds, and the socket stays in it.
 fn socket_inside(host: &netns::Host, port: u16) -> std::net::UdpSocket {
@@ -526,18 +555,9 @@ fn a_node_whose_dds_port_is_taken_listens_on_another_and_the_run_is_exact() {
     // The vendored RustDDS announces the port it bound: the run goes as if nothing happened.
     let sim = simulate("paper");
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
-    let host = netns::Host::new("squat");
-    host.ip("route add 224.0.0.0/4 dev lo");
+    let host = multicast_host("squat");
     let _squatter = socket_inside(&host, 8161);
-    let out = scratch("squatted-port");
-    let o = launch_on(
-        &host,
-        &config("paper.yaml"),
-        &out,
-        &["--domain", "3", "--startup-timeout", "30"],
-        Duration::from_secs(120),
-    );
-    assert!(o.status.success(), "{}", text(&o));
+    let out = launch_paper_on(&host, "3", "squatted-port");
     // The node that got participant id 0 met the taken port (so the test tested something).
     let met: Vec<String> = node_logs(&out)
         .into_iter()
@@ -562,20 +582,11 @@ fn nodes_past_the_rtps_port_map_run_exactly() {
     // that of the simulator.
     let sim = simulate("paper");
     let _cpu = CPU.lock().unwrap_or_else(|e| e.into_inner());
-    let host = netns::Host::new("pastmap");
-    host.ip("route add 224.0.0.0/4 dev lo");
+    let host = multicast_host("pastmap");
     let _held: Vec<_> = (0..120)
         .map(|p| socket_inside(&host, 8410 + 2 * p))
         .collect();
-    let out = scratch("past-port-map");
-    let o = launch_on(
-        &host,
-        &config("paper.yaml"),
-        &out,
-        &["--domain", "4", "--startup-timeout", "30"],
-        Duration::from_secs(120),
-    );
-    assert!(o.status.success(), "{}", text(&o));
+    let out = launch_paper_on(&host, "4", "past-port-map");
     let logs = node_logs(&out);
     assert!(logs.len() >= 5, "{logs:?}");
     for (name, log) in &logs {
