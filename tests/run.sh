@@ -17,9 +17,10 @@ rm -rf "$FORMATION_CHECK_RUNS" && mkdir -p "$FORMATION_CHECK_RUNS"
 cargo build --release --workspace --all-targets "${features[@]}"
 cargo test --release --workspace "${features[@]}"
 # The vendored RustDDS (a [patch.crates-io] source, not a workspace member): the unit tests of
-# its `formation patch` changes (docs/upstream/), built apart in target/vendor-rustdds.
+# its `formation patch` changes (docs/upstream/), built apart in target/vendor-rustdds, with
+# DDS Security as the nodes are (one of them is a Discovery part built only with it).
 CARGO_TARGET_DIR=target/vendor-rustdds cargo test --release --locked \
-  --manifest-path vendor/rustdds/Cargo.toml --lib -- formation_patch
+  --manifest-path vendor/rustdds/Cargo.toml --features security --lib -- formation_patch
 
 if ! compgen -G "tests/python/test_*.py" >/dev/null; then
   echo "tests/run.sh: no Python tests in tests/python"

@@ -141,102 +141,218 @@ fn read(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join(name)).unwrap_or_default()
 }
 
-/// The documented cause of a failed secure start, and only it: for each agent whose start-up
-/// timed out, what it missed, when every missing item is an endpoint of the run's own
-/// participants (`reader of /agent_3/incoming_terms`, `writers of /agent_1/incoming_terms: 2
-/// of 3`, `writer of /world/states`, `writer of /world/status`). Empty when any agent's start-up failed another way
-/// (something else missing, no agent timed out, a panic), so such a run fails at once.
-fn unmet_pairs(out: &Path) -> Vec<(u32, String)> {
-    let own_topic = |t: &str| {
-        t.starts_with("/world/")
-            || t.strip_prefix("/agent_")
-                .and_then(|r| r.split_once('/'))
-                .and_then(|(id, _)| id.parse::<u32>().ok())
-                .is_some_and(|id| (1..=4).contains(&id))
-    };
-    let mut pairs = Vec::new();
-    for a in 1..=4u32 {
-        let log = read(out, &format!("agent_{a}.log"));
+/// The documented cause of a failed secure start, and only it: what the start-up timed out on,
+/// as (node, item), when every item is an endpoint of the run's own participants (`reader of
+/// /agent_3/incoming_terms`, `writers of /agent_1/incoming_terms: 2 of 3`, `writer of
+/// /world/status`), or an agent of the run the world never heard from or that was still
+/// STARTING waiting for such endpoints. Whichever timed out first is read: the world (`start-up
+/// timed out after 60 s: ...`, the usual case, both time out after `--startup-timeout`) or an
+/// agent (`start-up timed out after 60 s, not discovered: ...`). Empty when the start failed
+/// another way (something else missing, nothing timed out, a panic), so such a run fails at
+/// once.
+fn unmet_pairs(out: &Path) -> Vec<(String, String)> {
+    let mut timeouts = Vec::new();
+    for node in ["world", "agent_1", "agent_2", "agent_3", "agent_4"] {
+        let log = read(out, &format!("{node}.log"));
         if log.contains("panicked") {
             return Vec::new();
         }
-        let Some(line) = log.lines().find(|l| l.contains("start-up timed out")) else {
-            continue;
-        };
-        let Some((_, missing)) = line.split_once("not discovered: ") else {
-            return Vec::new();
-        };
-        for item in missing.split("; ") {
-            let topic = ["reader of ", "writer of ", "writers of "]
-                .iter()
-                .find_map(|p| item.strip_prefix(p))
-                .map(|t| t.split(':').next().unwrap_or(t));
-            match topic {
-                Some(t) if own_topic(t) => pairs.push((a, item.to_string())),
-                _ => return Vec::new(),
+        for line in log.lines() {
+            // An agent repeats the world's timeout ("the world failed before this agent was
+            // ready: ..."); the world's own line is read instead.
+            if line.contains("the world failed") {
+                continue;
+            }
+            // The world names what each agent waits for, or repeats an agent's own timeout.
+            let Some((_, rest)) = line.split_once("start-up timed out after ") else {
+                continue;
+            };
+            let list = rest
+                .split_once(" s, not discovered: ")
+                .or_else(|| rest.split_once(" s: "));
+            match list {
+                Some((_, list)) => timeouts.push((node, list.to_string())),
+                None => return Vec::new(),
+            }
+        }
+    }
+    let mut pairs = Vec::new();
+    for (node, list) in timeouts {
+        for item in top_level_items(&list) {
+            match own_items(item) {
+                Some(leaves) => pairs.extend(leaves.into_iter().map(|l| (node.to_string(), l))),
+                None => return Vec::new(),
             }
         }
     }
     pairs
 }
 
-/// The retry's cause check on logs like those of a failed secure start: only a start-up that
-/// timed out missing the run's own endpoints counts.
+/// `list` split at its top-level `"; "` (an agent's item of the world's list holds a list of
+/// its own in parentheses).
+fn top_level_items(list: &str) -> Vec<&str> {
+    let (mut items, mut depth, mut start) = (Vec::new(), 0i32, 0);
+    for (i, c) in list.char_indices() {
+        match c {
+            '(' => depth += 1,
+            ')' => depth -= 1,
+            ';' if depth == 0 && list[i..].starts_with("; ") => {
+                items.push(&list[start..i]);
+                start = i + 2;
+            }
+            _ => {}
+        }
+    }
+    items.push(&list[start..]);
+    items
+}
+
+/// The missing endpoints `item` stands for, when all belong to the run's own participants
+/// (see [`unmet_pairs`]); `None` otherwise.
+fn own_items(item: &str) -> Option<Vec<String>> {
+    let own_agent = |id: &str| id.parse::<u32>().is_ok_and(|id| (1..=4).contains(&id));
+    let own_topic = |t: &str| {
+        t.starts_with("/world/")
+            || t.strip_prefix("/agent_")
+                .and_then(|r| r.split_once('/'))
+                .is_some_and(|(id, _)| own_agent(id))
+    };
+    for p in ["reader of ", "writer of ", "readers of ", "writers of "] {
+        if let Some(t) = item.strip_prefix(p) {
+            let topic = t.split(':').next().unwrap_or(t);
+            return own_topic(topic).then(|| vec![item.to_string()]);
+        }
+    }
+    let (id, status) = item.strip_prefix("/agent_")?.split_once(" (")?;
+    let status = status.strip_suffix(')')?;
+    if !own_agent(id) {
+        return None;
+    }
+    if status == "never heard from" {
+        return Some(vec![item.to_string()]);
+    }
+    let inner = status.strip_prefix("STARTING: waiting for: ")?;
+    let mut leaves = Vec::new();
+    for i in top_level_items(inner) {
+        leaves.extend(own_items(i)?);
+    }
+    Some(leaves)
+}
+
+/// The retry's cause check on the logs of failed secure starts (the lines as the nodes print
+/// them; the first two from the CI run of 2026-12-22): only a start-up that timed out missing
+/// the run's own endpoints counts.
 #[test]
 fn only_a_pair_of_the_runs_own_participants_that_never_met_is_retried() {
     let dir = scratch("security-unmet-pairs");
     let put = |name: &str, text: &str| std::fs::write(dir.join(name), text).unwrap();
-    let timed_out = "[ 60.1 ERROR agent_node] /agent_3: start-up timed out after 60 s, not \
-                     discovered: ";
+    let clear = || {
+        for n in ["world", "agent_1", "agent_2", "agent_3", "agent_4"] {
+            let _ = std::fs::remove_file(dir.join(format!("{n}.log")));
+        }
+    };
+    let world = |list: &str| {
+        format!(
+            "[    5.165 INFO  world_node::membership] /world: waiting for: {list}\n\
+             [   60.120 ERROR world_node] start-up timed out after 60 s: {list}\n"
+        )
+    };
+    // The world timed out first; agent 2 repeats its message.
+    let ci = "/agent_2 (STARTING: waiting for: reader of /agent_4/incoming_terms; writers of \
+              /agent_2/incoming_terms: 2 of 3); /agent_4 (STARTING: waiting for: reader of \
+              /agent_2/incoming_terms; writers of /agent_4/incoming_terms: 2 of 3)";
+    put("world.log", &world(ci));
+    put(
+        "agent_2.log",
+        &format!(
+            "[   55.408 INFO  agent_node::startup] /agent_2: waiting for: reader of \
+             /agent_4/incoming_terms; writers of /agent_2/incoming_terms: 2 of 3\n\
+             [   60.546 ERROR agent_node] /agent_2: the world failed before this agent was \
+             ready: start-up timed out after 60 s: {ci}\n"
+        ),
+    );
     put(
         "agent_1.log",
-        "[ 0.2 INFO agent_node] /agent_1: READY after 0.41 s\n",
+        "[ 0.2 INFO agent_node::startup] /agent_1: READY after 0.41 s\n",
     );
-    put(
-        "agent_3.log",
-        &format!("{timed_out}reader of /agent_4/incoming_terms; writers of /agent_3/incoming_terms: 2 of 3\n"),
-    );
+    let item = |n: &str, i: &str| (n.to_string(), i.to_string());
     assert_eq!(
         unmet_pairs(&dir),
         vec![
-            (3, "reader of /agent_4/incoming_terms".to_string()),
-            (3, "writers of /agent_3/incoming_terms: 2 of 3".to_string())
+            item("world", "reader of /agent_4/incoming_terms"),
+            item("world", "writers of /agent_2/incoming_terms: 2 of 3"),
+            item("world", "reader of /agent_2/incoming_terms"),
+            item("world", "writers of /agent_4/incoming_terms: 2 of 3"),
         ]
     );
+    // The world and an agent that never authenticated each other.
+    clear();
     put(
-        "agent_3.log",
-        &format!("{timed_out}writer of /world/states\n"),
+        "world.log",
+        &world(
+            "/agent_1 (never heard from); writer of /agent_1/wrench; writer of \
+             /agent_1/status; readers of /world/states: 3 of 4",
+        ),
     );
-    assert_eq!(unmet_pairs(&dir).len(), 1);
-    // The world's endpoints are the run's own too (a failed start on 2026-12-18 missed these).
+    assert_eq!(unmet_pairs(&dir).len(), 4);
+    // An agent that timed out before the world did.
+    clear();
+    let agent = "[ 60.1 ERROR agent_node] /agent_3: start-up timed out after 60 s, not \
+                 discovered: ";
     put(
         "agent_3.log",
         &format!(
-            "{timed_out}writer of /world/states; reader of /agent_3/wrench; writer of /world/status\n"
+            "{agent}writer of /world/states; reader of /agent_3/wrench; writer of /world/status\n"
         ),
     );
     assert_eq!(unmet_pairs(&dir).len(), 3);
+    // ... and the world's line that repeats it.
+    put(
+        "world.log",
+        "[ 60.2 ERROR world_node] /agent_3 reported FAILED: start-up timed out after 60 s, not \
+         discovered: writer of /world/states\n",
+    );
+    assert_eq!(unmet_pairs(&dir).len(), 4);
+    clear();
+    put(
+        "agent_3.log",
+        &format!(
+            "{agent}writer of /world/states; reader of /agent_3/wrench; writer of /world/status\n"
+        ),
+    );
     // Anything else is not the documented cause.
     put(
         "agent_3.log",
-        &format!("{timed_out}reader of /agent_9/incoming_terms\n"),
+        &format!("{agent}reader of /agent_9/incoming_terms\n"),
     );
     assert!(unmet_pairs(&dir).is_empty());
     put(
         "agent_3.log",
-        &format!("{timed_out}reader of /intruder/wrench\n"),
+        &format!("{agent}reader of /intruder/wrench\n"),
     );
     assert!(unmet_pairs(&dir).is_empty());
+    clear();
+    put("world.log", &world("/agent_7 (never heard from)"));
+    assert!(unmet_pairs(&dir).is_empty());
+    put("world.log", &world("/agent_2 (FAILED: lost /agent_3)"));
+    assert!(unmet_pairs(&dir).is_empty());
+    put(
+        "world.log",
+        &world("/agent_2 (STARTING: waiting for: reader of /rogue/wrench)"),
+    );
+    assert!(unmet_pairs(&dir).is_empty());
+    put("world.log", &world(ci));
     put(
         "agent_3.log",
         "thread 'main' panicked at agent_node/src/main.rs:1:1\n",
     );
-    assert!(unmet_pairs(&dir).is_empty());
+    assert!(unmet_pairs(&dir).is_empty(), "a panic");
+    clear();
     put(
-        "agent_3.log",
-        "[ 0.2 INFO agent_node] /agent_3: READY after 0.41 s\n",
+        "world.log",
+        "[ 4.1 INFO world_node::membership] /world: waiting for: writer of /agent_2/wrench\n",
     );
-    assert!(unmet_pairs(&dir).is_empty(), "no agent timed out");
+    assert!(unmet_pairs(&dir).is_empty(), "nothing timed out");
 }
 
 #[test]
@@ -255,27 +371,24 @@ fn a_secure_lockstep_run_converges_bit_for_bit_and_no_intruder_commands_an_agent
     let own_ca = dir.join("intruder_keystore");
     make_keystore("2", &own_ca);
     grant_everything(&own_ca, "agent_2");
-    // RustDDS gives up an authentication handshake after 10 resends (docs/security.md), and
-    // now and then two of the run's own participants never authenticate each other: every
-    // process starts, and the start-up times out naming the endpoints of that pair (about 1
-    // start in 10 on this 2-core machine, more under load). That run then proves nothing
-    // about this test's claims, so it is run again, at most twice more, with a WARNING on
-    // stderr that names the pair; only that cause is retried (`unmet_pairs`: the world timed
-    // out and every agent that timed out misses nothing but endpoints of the run), a run
-    // that fails any other way fails the test, and every assertion below applies to the last
-    // run.
+    // RustDDS gives up an authentication handshake after 10 resends (docs/security.md). Until
+    // the ninth RustDDS patch (the stateless reader's depth) two of the run's own participants
+    // sometimes never authenticated each other (3 starts of 30 on 2026-12-22, 0 of 60 with
+    // it): every process starts, and the start-up times out naming the endpoints of that
+    // pair. Such a run proves nothing about this test's claims, so it is run again, at most
+    // twice more, with a WARNING on stderr that names the pair; only that cause is retried
+    // (`unmet_pairs`: a timeout that names nothing but endpoints of the run), a run that fails
+    // any other way fails the test, and every assertion below applies to the last run.
     let mut attempt = 0;
     let (o, out, run_s) = loop {
         attempt += 1;
         let (o, out, run_s) = secure_run(&dir.join(format!("out{attempt}")), &ks, &own_ca);
-        let world = read(&out, "world.log");
-        let timed_out = !String::from_utf8_lossy(&o.stdout).contains("world_exit=0")
-            && world.contains("start-up timed out");
+        let failed = !String::from_utf8_lossy(&o.stdout).contains("world_exit=0");
         let pairs = unmet_pairs(&out);
-        if timed_out && !pairs.is_empty() && attempt < 3 {
+        if failed && !pairs.is_empty() && attempt < 3 {
             eprintln!(
                 "WARNING: secure run {attempt}: participants of the run never discovered each \
-                 other (RustDDS gives a handshake up after 10 resends), (agent, missing): \
+                 other (RustDDS gives a handshake up after 10 resends), (node, missing): \
                  {pairs:?}; running it again"
             );
             continue;
