@@ -140,8 +140,12 @@ pub(crate) fn check_spacing(cost: Duration, agents: usize) -> Duration {
 /// See [`check_spacing`]: the start-up checks of all agents take about a fifth of a core.
 const CHECKS_SPACING: u32 = 5;
 
-/// See [`check_spacing`]: an agent READY is seen at most this late.
-const MAX_CHECK_SPACING: Duration = Duration::from_secs(2);
+/// See [`check_spacing`]: an agent READY is seen at most this late. With 2 s, 64-agent
+/// start-ups took 6.4-8.6 s (median 7.2 s) against 5.7-6.7 s (5.9 s) with 0.5 s, 5 pairs
+/// alternating, while a third of the CPU was idle (the wall-time cost of a check on a busy
+/// machine often reached the cap); 128 agents started 2 of 2 with either, READY medians
+/// 28-30 s.
+const MAX_CHECK_SPACING: Duration = Duration::from_millis(500);
 
 #[cfg(test)]
 mod tests {
@@ -152,8 +156,13 @@ mod tests {
         let ms = Duration::from_millis;
         // 4 agents, a 0.1 ms check: 2 ms (the 50-250 ms floor of the loop rules)
         assert_eq!(check_spacing(Duration::from_micros(100), 4), ms(2));
-        // 128 agents, a 1.6 ms check: every ~1 s
-        assert_eq!(check_spacing(Duration::from_micros(1600), 128), ms(1024));
+        // 64 agents, a 1 ms check: every 320 ms
+        assert_eq!(check_spacing(ms(1), 64), ms(320));
+        // 128 agents, a 1.6 ms check: every ~1 s, but at most MAX_CHECK_SPACING apart
+        assert_eq!(
+            check_spacing(Duration::from_micros(1600), 128),
+            MAX_CHECK_SPACING
+        );
         // a check that waited 300 ms (a lock, a preemption) does not stop the checks
         assert_eq!(check_spacing(ms(300), 128), MAX_CHECK_SPACING);
         assert_eq!(check_spacing(Duration::MAX, usize::MAX), MAX_CHECK_SPACING);
