@@ -313,6 +313,11 @@ impl Agent {
         Ok(false)
     }
 
+    /// Whether the terms of some other agent are overdue (`note_overdue`).
+    pub fn any_overdue(&self) -> bool {
+        !self.overdue.is_empty()
+    }
+
     /// Logs once when an active agent's terms stop coming, and once when they come back.
     pub fn note_overdue(&mut self, id: AgentId, overdue: bool, what: &str) {
         if overdue && self.overdue.insert(id) {

@@ -27,9 +27,27 @@ pub fn bytes_enabled() -> bool {
     *ON.get_or_init(|| std::env::var("FORMATION_STATS").is_ok_and(|v| v == "1"))
 }
 
-/// The CDR payload size of a message plus the 4-byte encapsulation header.
+/// The CDR payload size of a message plus the 4-byte encapsulation header: the encoder runs
+/// into a writer that only counts (into a `Vec`, the count cost an allocation and a copy per
+/// message: 5 % of a 64-agent node's time, each one's states message being 9.5 kB).
 fn wire_size<M: Serialize>(m: &M) -> u64 {
-    cdr_encoding::to_vec::<M, byteorder::LittleEndian>(m).map_or(0, |v| v.len() as u64 + 4)
+    let mut count = ByteCount(0);
+    cdr_encoding::to_writer::<M, byteorder::LittleEndian, _>(&mut count, m)
+        .map_or(0, |()| count.0 + 4)
+}
+
+/// An `io::Write` that keeps nothing but the number of bytes written to it.
+struct ByteCount(u64);
+
+impl std::io::Write for ByteCount {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0 += buf.len() as u64;
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
 }
 
 pub(crate) fn count_published<M: Serialize>(m: &M) {
@@ -136,5 +154,14 @@ mod tests {
     fn wire_size_counts_the_encapsulation_header() {
         // a u64 alone: 8 bytes of payload + 4 of header
         assert_eq!(wire_size(&7u64), 12);
+    }
+
+    #[test]
+    fn wire_size_is_the_length_of_the_encoding() {
+        // alignment padding included: a u8 then a u64 is 1 + 7 + 8 bytes
+        let m = (1u8, 2u64, String::from("agent_3"), vec![1.5f64, -2.0]);
+        let encoded = cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&m).map(|v| v.len());
+        assert_eq!(encoded.ok().map(|n| n as u64 + 4), Some(wire_size(&m)));
+        assert_eq!(wire_size(&(1u8, 2u64)), 4 + 16);
     }
 }

@@ -281,8 +281,13 @@ impl Lockstep {
         if !missing.is_empty() && now.saturating_duration_since(self.phase_start) <= limit {
             return Ok(false); // keep waiting
         }
-        for id in a.others.clone() {
-            a.note_overdue(id, missing.contains(&id), &format!("lockstep tick {k}"));
+        // Nothing to report unless some terms are missing now or were before (this runs every
+        // tick: formatting the message for each other agent was 3 % of a 64-agent node's time).
+        if !missing.is_empty() || a.any_overdue() {
+            let what = format!("lockstep tick {k}");
+            for id in a.others.clone() {
+                a.note_overdue(id, missing.contains(&id), &what);
+            }
         }
         if !missing.is_empty() {
             a.inbox.counters.missing_terms += 1;
