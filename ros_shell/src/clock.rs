@@ -65,11 +65,19 @@ impl Resend {
     /// (past `--tick-timeout`).
     pub const MAX: std::time::Duration = std::time::Duration::from_millis(250);
 
-    /// Folds one measured cycle into the running mean. Only cycles that needed no resend
-    /// count: a resend's wait would otherwise lengthen the next one, and over a lossy link
-    /// every wait would grow to [`Resend::MAX`].
+    /// Folds one measured cycle (from the first send of a tick's samples to the next tick)
+    /// into the running mean, counted at most as the wait in force ([`Resend::after`]).
+    ///
+    /// Every cycle counts. Counting only those that needed no resend (as before) kept the
+    /// cycles shorter than the wait and dropped the longer ones, so the mean could only fall,
+    /// and once every cycle needed a resend it never moved again: a 128-agent run resent its
+    /// states 18 times per tick, every 16 ms against cycles of 290 ms, and ran 3.4 ticks/s
+    /// instead of 14. Capped at the wait, a cycle that needed a resend lifts the mean by at
+    /// most 30 %, so the waits grow until they cover the cycles, while a resend's own wait
+    /// does not feed back into the next: with a share `p` of lost samples the mean settles
+    /// at `0.1 (1 - p) / (0.1 - 0.4 p)` times the true cycle (1.5 at 10 %).
     pub fn note_cycle(&mut self, cycle: std::time::Duration) {
-        let c = cycle.as_secs_f64();
+        let c = cycle.min(self.after()).as_secs_f64();
         self.cycle_s = if self.cycle_s == 0.0 {
             c
         } else {
@@ -114,10 +122,52 @@ mod tests {
         assert_eq!(r.after(), Duration::from_millis(20));
         r.note_cycle(Duration::from_millis(15)); // mean 6 ms
         assert!((r.after().as_secs_f64() - 0.024).abs() < 1e-9);
-        r.note_cycle(Duration::from_secs(100));
+        r.note_cycle(Duration::from_secs(100)); // counted as the wait, 24 ms: mean 7.8 ms
+        assert!((r.after().as_secs_f64() - 0.0312).abs() < 1e-9);
+        for _ in 0..20 {
+            r.note_cycle(Duration::from_secs(100));
+        }
         assert_eq!(r.after(), Resend::MAX);
         let mut fast = Resend::default();
         fast.note_cycle(Duration::from_micros(100));
         assert_eq!(fast.after(), Resend::MIN);
+    }
+
+    /// Cycles that all need a resend (the machine got slower than the waits) lengthen the
+    /// waits until they cover the cycles; then the resends stop.
+    #[test]
+    fn resend_waits_catch_up_with_cycles_that_all_needed_a_resend() {
+        use std::time::Duration;
+        let mut r = Resend::default();
+        r.note_cycle(Duration::from_millis(4)); // a quick start: waits of 16 ms
+        let cycle = Duration::from_millis(200);
+        let mut resent = 0;
+        for _ in 0..40 {
+            if r.after() < cycle {
+                resent += 1;
+            }
+            r.note_cycle(cycle);
+        }
+        assert!(r.after() >= cycle, "waits {:?}", r.after());
+        assert!(resent < 30, "{resent} of 40 cycles needed a resend");
+    }
+
+    /// Over a lossy link (one cycle in ten lost and resent after the wait) the waits stay
+    /// near the true cycle rather than growing to the maximum.
+    #[test]
+    fn resend_waits_stay_near_the_cycle_under_loss() {
+        use std::time::Duration;
+        let mut r = Resend::default();
+        let cycle = Duration::from_millis(5);
+        for i in 0..2000 {
+            let measured = if i % 10 == 9 {
+                r.after() + cycle
+            } else {
+                cycle
+            };
+            r.note_cycle(measured);
+        }
+        let mean = r.after().as_secs_f64() / 4.0;
+        assert!(mean < 2.0 * cycle.as_secs_f64(), "mean cycle {mean} s");
     }
 }

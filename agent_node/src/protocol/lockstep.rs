@@ -201,10 +201,8 @@ impl Lockstep {
     ) -> Result<bool, Abort> {
         self.k = k;
         if let Some(o) = self.outstanding.take_if(|o| o.tick < k) {
-            if o.sent_at == o.first_sent {
-                self.resend
-                    .note_cycle(now.saturating_duration_since(o.first_sent));
-            }
+            self.resend
+                .note_cycle(now.saturating_duration_since(o.first_sent));
         }
         if !self.started {
             // The wait for the first states is start-up, not a tick's cost.

@@ -114,9 +114,9 @@ impl Lockstep {
                 }
                 Phase::Waiting {
                     sent,
-                    sent_at,
                     deadline,
                     timeout,
+                    ..
                 } => {
                     let k = s.w.tick();
                     let waiting = |me: &Self, s: &Session| {
@@ -141,9 +141,7 @@ impl Lockstep {
                             }
                         }
                     }
-                    if sent_at == sent {
-                        self.resend.note_cycle(now.saturating_duration_since(sent));
-                    }
+                    self.resend.note_cycle(now.saturating_duration_since(sent));
                     s.phases.lap(1, &mut self.lap);
                     self.step(s)?;
                     s.phases.lap(2, &mut self.lap);
@@ -367,6 +365,27 @@ mod tests {
         p.advance(&mut s, later, &mut out).unwrap();
         assert_eq!(out, vec![Action::StatesAgain]);
         assert_eq!(p.states_resent, 1);
+    }
+
+    /// A tick whose states went again still counts towards the mean cycle: counting only the
+    /// ticks without a resend froze the waits once every tick needed one (a resend storm).
+    #[test]
+    fn a_tick_that_needed_its_states_again_lengthens_the_waits() {
+        let (mut s, t0, mut p, mut out) = start(0.0);
+        // driven in its own time, past the wall clock of the test
+        let base = t0 + Duration::from_secs(10);
+        p.advance(&mut s, base, &mut out).unwrap();
+        let again = base + Resend::FIRST;
+        p.advance(&mut s, again, &mut out).unwrap();
+        assert_eq!(p.states_resent, 1);
+        for i in 0..3 {
+            p.on_offer(i, Offer::Accept(U));
+        }
+        p.advance(&mut s, again + Duration::from_millis(50), &mut out)
+            .unwrap();
+        assert_eq!(s.w.tick(), 1);
+        // the 150-ms cycle counted (as the first wait, 100 ms): four of that, within the bounds
+        assert_eq!(p.resend.after(), Resend::MAX);
     }
 
     #[test]
