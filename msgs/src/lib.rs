@@ -147,15 +147,60 @@ pub mod builtin_interfaces {
 /// `std_msgs`
 pub mod std_msgs {
     use super::builtin_interfaces::Time;
+    use serde::de::{self, Deserializer, Visitor};
     use serde::{Deserialize, Serialize};
+    use std::borrow::Cow;
 
     /// `std_msgs/Header`
     #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
     pub struct Header {
         pub stamp: Time,
-        pub frame_id: String,
+        /// A `string` on the wire. [`WORLD`], the frame of every header this project writes,
+        /// is decoded without an allocation: an agent decodes N headers a tick in
+        /// `/world/states`, and a `String` each was about 4 % of all CPU at 64 agents
+        /// (docs/benchmarks.md, "The cost of a sample").
+        #[serde(deserialize_with = "frame_id")]
+        pub frame_id: Cow<'static, str>,
     }
     ros_message!(Header, "std_msgs", "Header");
+
+    /// The name of the inertial frame, in which the world states every pose.
+    pub const WORLD: &str = "world";
+
+    /// Decodes a frame name, borrowing [`WORLD`] instead of copying it.
+    fn frame_id<'de, D: Deserializer<'de>>(d: D) -> Result<Cow<'static, str>, D::Error> {
+        struct FrameId;
+        impl Visitor<'_> for FrameId {
+            type Value = Cow<'static, str>;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a frame name")
+            }
+            fn visit_str<E: de::Error>(self, s: &str) -> Result<Self::Value, E> {
+                Ok(if s == WORLD {
+                    Cow::Borrowed(WORLD)
+                } else {
+                    Cow::Owned(s.to_owned())
+                })
+            }
+        }
+        d.deserialize_string(FrameId)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+        use serde::de::value::{Error, StrDeserializer};
+
+        #[test]
+        fn the_world_frame_is_decoded_without_a_copy_and_any_other_as_given() {
+            let world = frame_id(StrDeserializer::<Error>::new("world")).unwrap();
+            assert!(matches!(world, Cow::Borrowed(WORLD)));
+            for other in ["map", "", "world ", "World"] {
+                let got = frame_id(StrDeserializer::<Error>::new(other)).unwrap();
+                assert!(matches!(&got, Cow::Owned(s) if s == other), "{other:?}: {got:?}");
+            }
+        }
+    }
 
     /// `std_msgs/ColorRGBA` (components in 0..1).
     #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

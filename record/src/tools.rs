@@ -20,7 +20,7 @@ use formation_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValu
 use formation_msgs::geometry_msgs::{
     Point, Pose, Quaternion, Transform, TransformStamped, Vector3,
 };
-use formation_msgs::std_msgs::ColorRGBA;
+use formation_msgs::std_msgs::{ColorRGBA, WORLD};
 use formation_msgs::tf2_msgs::TFMessage;
 use formation_msgs::visualization_msgs::{Marker, MarkerArray};
 use ros_shell::{header, names, TickClock};
@@ -97,7 +97,7 @@ pub fn tf_message(w: &World, frames: &[String], stamp: Time) -> TFMessage {
             .iter()
             .zip(frames)
             .map(|(st, frame)| TransformStamped {
-                header: header(stamp, "world"),
+                header: header(stamp, WORLD),
                 child_frame_id: frame.clone(),
                 transform: Transform {
                     translation: Vector3 {
@@ -117,7 +117,7 @@ pub fn marker_array(w: &World, stamp: Time, first: bool) -> MarkerArray {
     let s = w.scenario();
     let mut markers = Vec::new();
     let base = |ns: &str, id: i32, ty: i32| Marker {
-        header: header(stamp, "world"),
+        header: header(stamp, WORLD),
         ns: ns.to_string(),
         id,
         r#type: ty,
@@ -364,7 +364,7 @@ pub fn diagnostic_array(w: &World, stamp: Time, mode: &str) -> DiagnosticArray {
         ],
     });
     DiagnosticArray {
-        header: header(stamp, "world"),
+        header: header(stamp, WORLD),
         status,
     }
 }

@@ -2,6 +2,7 @@
 //! timing of the lockstep protocols.
 
 use anyhow::{bail, Result};
+use std::borrow::Cow;
 
 /// Simulation time of control ticks, exact in integer nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,14 +35,15 @@ impl TickClock {
     }
 }
 
-/// A header stamped with simulation time in frame `frame`.
+/// A header stamped with simulation time in frame `frame` (a `&'static str` such as
+/// [`formation_msgs::std_msgs::WORLD`] is not copied).
 pub fn header(
     stamp: formation_msgs::builtin_interfaces::Time,
-    frame: &str,
+    frame: impl Into<Cow<'static, str>>,
 ) -> formation_msgs::std_msgs::Header {
     formation_msgs::std_msgs::Header {
         stamp,
-        frame_id: frame.to_string(),
+        frame_id: frame.into(),
     }
 }
 

@@ -8,6 +8,7 @@ use formation_core::safety_log::Record;
 use formation_core::{geometry, observe, AgentId, AgentState};
 use formation_msgs::formation_msgs as fm;
 use formation_msgs::geometry_msgs::{Vector3, Wrench, WrenchStamped};
+use formation_msgs::std_msgs::WORLD;
 use nalgebra::Vector6;
 
 pub use formation_core::run::ClockMode;
@@ -28,7 +29,7 @@ pub fn state_msg(
     controller: crate::GuidPrefix,
 ) -> fm::AgentState {
     fm::AgentState {
-        header: header(clock.stamp(tick), "world"),
+        header: header(clock.stamp(tick), WORLD),
         tick,
         id,
         x: arr(&st.x),
@@ -67,7 +68,7 @@ pub fn terms_msg(
     terms: &[GradientTerm],
 ) -> fm::GradientTerms {
     fm::GradientTerms {
-        header: header(clock.stamp(tick), "world"),
+        header: header(clock.stamp(tick), WORLD),
         tick,
         source,
         terms: terms
@@ -96,7 +97,7 @@ pub fn terms_for(m: &fm::GradientTerms, me: AgentId) -> impl Iterator<Item = Gra
 /// the tick's simulation time, which is how the world knows the tick).
 pub fn wrench_msg(clock: &TickClock, tick: u64, u: &Vector6<f64>) -> WrenchStamped {
     WrenchStamped {
-        header: header(clock.stamp(tick), "world"),
+        header: header(clock.stamp(tick), WORLD),
         wrench: Wrench {
             force: Vector3 {
                 x: u[0],
@@ -128,7 +129,7 @@ pub fn safety_report_msg(
 ) -> fm::SafetyReport {
     let code = |c: Option<Constraint>| c.map_or((0, 0), Constraint::code);
     fm::SafetyReport {
-        header: header(clock.stamp(ticks), "world"),
+        header: header(clock.stamp(ticks), WORLD),
         id,
         ticks,
         actions: records
@@ -199,7 +200,7 @@ pub fn status_msg(
     message: impl Into<String>,
 ) -> fm::NodeStatus {
     fm::NodeStatus {
-        header: header(clock.stamp(tick), "world"),
+        header: header(clock.stamp(tick), WORLD),
         node: node.to_string(),
         id,
         state,
@@ -253,7 +254,7 @@ pub fn odometry(
     };
     let [qw, qx, qy, qz] = geometry::quaternion(&q);
     formation_msgs::nav_msgs::Odometry {
-        header: header(stamp, "world"),
+        header: header(stamp, WORLD),
         child_frame_id: child.to_string(),
         pose: PoseWithCovariance {
             pose: Pose {

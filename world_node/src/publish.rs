@@ -191,7 +191,7 @@ impl WorldNode {
         let per_agent = rec.is_some() || heard[..n].iter().any(|h| *h);
         let for_tools = per_agent.then(|| states.clone());
         let m = AgentStates {
-            header: ros_shell::header(stamp, "world"),
+            header: ros_shell::header(stamp, formation_msgs::std_msgs::WORLD),
             tick: k,
             states,
         };
