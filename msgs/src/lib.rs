@@ -197,7 +197,10 @@ pub mod std_msgs {
             assert!(matches!(world, Cow::Borrowed(WORLD)));
             for other in ["map", "", "world ", "World"] {
                 let got = frame_id(StrDeserializer::<Error>::new(other)).unwrap();
-                assert!(matches!(&got, Cow::Owned(s) if s == other), "{other:?}: {got:?}");
+                assert!(
+                    matches!(&got, Cow::Owned(s) if s == other),
+                    "{other:?}: {got:?}"
+                );
             }
         }
     }
