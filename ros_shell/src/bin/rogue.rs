@@ -18,6 +18,7 @@ use formation_msgs::formation_msgs::{
     AgentState, AgentStates, GradientTerm, GradientTerms, NodeStatus,
 };
 use formation_msgs::geometry_msgs::WrenchStamped;
+use formation_msgs::std_msgs::WORLD;
 use nalgebra::Vector6;
 use ros_shell::convert as cv;
 use ros_shell::names::{self, agent_topic};
@@ -145,7 +146,7 @@ fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
         Attack::Terms(to, id, v) => {
             for (target, p) in to {
                 p.publish(GradientTerms {
-                    header: ros_shell::header(clock.stamp(k), "world"),
+                    header: ros_shell::header(clock.stamp(k), WORLD),
                     tick: k,
                     source: *id,
                     terms: vec![GradientTerm {
@@ -157,7 +158,7 @@ fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
             Ok(())
         }
         Attack::WrongSource(p, id) => p.publish(GradientTerms {
-            header: ros_shell::header(clock.stamp(k), "world"),
+            header: ros_shell::header(clock.stamp(k), WORLD),
             tick: k,
             source: id + 1000,
             terms: vec![GradientTerm {
@@ -166,14 +167,14 @@ fn send(a: &Attack, clock: &TickClock, k: u64, ids: &[u32]) -> Result<()> {
             }],
         }),
         Attack::State(p, id, v) => p.publish(AgentStates {
-            header: ros_shell::header(clock.stamp(k), "world"),
+            header: ros_shell::header(clock.stamp(k), WORLD),
             tick: k,
             states: ids
                 .iter()
                 .map(|&i| {
                     let x = if i == *id { *v } else { 0.0 };
                     AgentState {
-                        header: ros_shell::header(clock.stamp(k), "world"),
+                        header: ros_shell::header(clock.stamp(k), WORLD),
                         tick: k,
                         id: i,
                         x: [x; 6],
