@@ -12,7 +12,7 @@ use formation_core::AgentId;
 use formation_msgs::formation_msgs::{AgentState as StateMsg, AgentStates, GradientTerms};
 use ros_shell::GuidPrefix;
 use ros_shell::Resend;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 /// The longest wait between two looks at the wire.
@@ -28,8 +28,42 @@ struct Outstanding {
     sent_at: Instant,
 }
 
-/// The terms samples of one tick: source -> every (writer, message) that came.
-type Received = HashMap<AgentId, Vec<(GuidPrefix, GradientTerms)>>;
+/// The terms samples of one tick, as they came: (source, writer, message). A list, not a map:
+/// a tick has one sample per sender (a dozen in a 64-agent lattice), and a map per tick cost an
+/// allocation per sender.
+type Received = Vec<(AgentId, GuidPrefix, GradientTerms)>;
+
+/// The states of one tick as they come, in scenario order. A tick is started only once every
+/// slot is filled; `have` counts them so that finding the newest complete tick, done on every
+/// sample, does not walk N slots per tick held.
+struct TickStates {
+    states: Vec<StateMsg>,
+    filled: Vec<bool>,
+    have: usize,
+}
+
+impl TickStates {
+    fn new(n: usize) -> TickStates {
+        TickStates {
+            states: vec![StateMsg::default(); n],
+            filled: vec![false; n],
+            have: 0,
+        }
+    }
+
+    /// Slot `i` gets `st` (a copy sent again replaces the first).
+    fn put(&mut self, i: usize, st: StateMsg) {
+        if !self.filled[i] {
+            self.filled[i] = true;
+            self.have += 1;
+        }
+        self.states[i] = st;
+    }
+
+    fn complete(&self) -> bool {
+        self.have == self.states.len()
+    }
+}
 
 /// Where the tick in progress is.
 enum Phase {
@@ -55,7 +89,7 @@ pub struct Lockstep {
     phase_start: Instant,
     /// Start of the current phase-timing lap.
     lap: Instant,
-    states: BTreeMap<u64, Vec<Option<StateMsg>>>,
+    states: BTreeMap<u64, TickStates>,
     terms: BTreeMap<u64, Received>,
     outstanding: Option<Outstanding>,
     resend: Resend,
@@ -96,7 +130,10 @@ impl Lockstep {
         for (i, st) in m.states.into_iter().enumerate() {
             if st.tick >= self.k {
                 let tick = st.tick;
-                self.states.entry(tick).or_insert_with(|| vec![None; n])[i] = Some(st);
+                self.states
+                    .entry(tick)
+                    .or_insert_with(|| TickStates::new(n))
+                    .put(i, st);
             } else if st.tick + 1 == self.k {
                 // The world sent the tick I answered last again: it still waits for a u.
                 self.asked_again = Some(st.tick);
@@ -115,9 +152,7 @@ impl Lockstep {
             self.terms
                 .entry(m.tick)
                 .or_default()
-                .entry(m.source)
-                .or_default()
-                .push((writer, m));
+                .push((m.source, writer, m));
         } else if m.tick + 1 < self.k {
             // (Of the tick just answered: a copy its sender sent again, not stale.)
             self.stale += 1;
@@ -145,7 +180,7 @@ impl Lockstep {
             .states
             .iter()
             .rev()
-            .find(|(_, v)| v.iter().all(Option::is_some))
+            .find(|(_, v)| v.complete())
             .map(|(t, _)| *t);
         loop {
             let progressed = match &self.phase {
@@ -212,16 +247,14 @@ impl Lockstep {
         self.states.retain(|&t, _| t >= k);
         self.terms.retain(|&t, _| t >= k);
         a.phases.lap(0, &mut self.lap);
-        let st: Vec<StateMsg> = self.states[&k]
-            .iter()
-            .map(|m| m.clone().unwrap_or_default())
-            .collect();
+        // Complete: `advance` starts only a tick whose every slot is filled.
+        let st = &self.states[&k].states;
         if !a.may_answer(&st[a.idx], self.timeouts.tick, now)? {
             self.k += 1;
             self.phase_start = now;
             return Ok(false);
         }
-        let started = a.start(k, &st);
+        let started = a.start(k, st);
         self.outstanding = Some(Outstanding {
             tick: k,
             to: started.to.clone(),
@@ -273,12 +306,16 @@ impl Lockstep {
         } else {
             self.timeouts.tick
         };
-        let st = &self.states[&k];
+        // The states of tick k, complete since it started.
+        let st = &self.states[&k].states;
         let got = self.terms.get(&k);
-        let (answers, missing) = answers(a, senders, st, got);
-        if !missing.is_empty() && now.saturating_duration_since(self.phase_start) <= limit {
+        // This runs for every sample that comes while the tick waits: look before collecting.
+        if now.saturating_duration_since(self.phase_start) <= limit
+            && !all_answered(a, senders, st, got)
+        {
             return Ok(false); // keep waiting
         }
+        let (answers, missing) = answers(a, senders, st, got);
         // Nothing to report unless some terms are missing now or were before (this runs every
         // tick: formatting the message for each other agent was 3 % of a 64-agent node's time).
         if !missing.is_empty() || a.any_overdue() {
@@ -299,7 +336,7 @@ impl Lockstep {
         count_foreign_terms(a, got, st);
         let failed = *failed;
         a.phases.lap(2, &mut self.lap);
-        let states: Vec<Option<&StateMsg>> = st.iter().map(Option::as_ref).collect();
+        let states: Vec<Option<&StateMsg>> = st.iter().map(Some).collect();
         let u = a.command(k, &states, all, failed, 0.0);
         out.act(Action::U { tick: k, u })?;
         a.phases.lap(3, &mut self.lap);
@@ -317,35 +354,47 @@ impl Lockstep {
 fn answers<'a>(
     a: &Agent,
     senders: &[AgentId],
-    st: &[Option<StateMsg>],
+    st: &[StateMsg],
     got: Option<&'a Received>,
 ) -> (Vec<&'a GradientTerms>, Vec<AgentId>) {
     let mut answers = Vec::new();
     let mut missing = Vec::new();
     for id in senders {
-        let j = a.s.index_of(*id).unwrap_or(0);
-        let c = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
-        let from_controller = got.and_then(|r| r.get(id)).and_then(|v| {
-            v.iter()
-                .find(|(w, _)| c == GuidPrefix::default() || *w == c)
-        });
-        match from_controller {
-            Some((_, m)) => answers.push(m),
+        match answer_of(a, *id, st, got) {
+            Some(m) => answers.push(m),
             None => missing.push(*id),
         }
     }
     (answers, missing)
 }
 
+/// Whether every sender's answer is in ([`answers`] without collecting them).
+fn all_answered(a: &Agent, senders: &[AgentId], st: &[StateMsg], got: Option<&Received>) -> bool {
+    senders
+        .iter()
+        .all(|id| answer_of(a, *id, st, got).is_some())
+}
+
+/// Sender `id`'s terms of the tick from its controller (as the tick's states name it).
+fn answer_of<'a>(
+    a: &Agent,
+    id: AgentId,
+    st: &[StateMsg],
+    got: Option<&'a Received>,
+) -> Option<&'a GradientTerms> {
+    let j = a.s.index_of(id).unwrap_or(0);
+    let c = st[j].controller;
+    got?.iter()
+        .find(|(source, w, _)| *source == id && (c == GuidPrefix::default() || *w == c))
+        .map(|(_, _, m)| m)
+}
+
 /// Counts the terms samples of a finished tick that came from a process other than the
 /// source's controller.
-fn count_foreign_terms(a: &mut Agent, got: Option<&Received>, st: &[Option<StateMsg>]) {
-    for (id, v) in got.into_iter().flatten() {
+fn count_foreign_terms(a: &mut Agent, got: Option<&Received>, st: &[StateMsg]) {
+    for (id, w, _) in got.into_iter().flatten() {
         let j = a.s.index_of(*id).unwrap_or(0);
-        let controller = st[j].as_ref().map(|m| m.controller).unwrap_or_default();
-        for (w, _) in v {
-            a.inbox.is_from_controller(w, &controller);
-        }
+        a.inbox.is_from_controller(w, &st[j].controller);
     }
 }
 
@@ -369,6 +418,23 @@ mod tests {
     fn start() -> (Agent, Instant, Lockstep, Vec<Action>) {
         let t0 = Instant::now();
         (agent(0), t0, Lockstep::new(T, t0), Vec::new())
+    }
+
+    #[test]
+    fn a_tick_is_complete_once_every_slot_is_filled_however_often_one_comes() {
+        let mut t = TickStates::new(3);
+        t.put(0, StateMsg::default());
+        t.put(0, StateMsg::default()); // sent again: still one slot
+        t.put(2, StateMsg::default());
+        assert!(!t.complete(), "slot 1 is empty");
+        let again = StateMsg {
+            tick: 7,
+            ..Default::default()
+        };
+        t.put(1, StateMsg::default());
+        t.put(1, again);
+        assert!(t.complete());
+        assert_eq!(t.states[1].tick, 7, "a copy sent again replaces the first");
     }
 
     #[test]
