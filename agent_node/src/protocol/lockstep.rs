@@ -29,13 +29,16 @@ struct Outstanding {
 }
 
 /// The terms samples of one tick, as they came: (source, writer, message). A list, not a map:
-/// a tick has one sample per sender (a dozen in a 64-agent lattice), and a map per tick cost an
-/// allocation per sender.
+/// a tick has one sample per sender (a dozen in a 64-agent lattice) plus the copies sent again
+/// while it stalls and any from another process, and a map per tick cost an allocation per
+/// sender. A look for every sender's answer scans it once per sender.
 type Received = Vec<(AgentId, GuidPrefix, GradientTerms)>;
 
 /// The states of one tick as they come, in scenario order. A tick is started only once every
 /// slot is filled; `have` counts them so that finding the newest complete tick, done on every
-/// sample, does not walk N slots per tick held.
+/// sample, does not walk N slots per tick held. (Today every accepted `/world/states` sample
+/// fills a whole tick, `Inbox::states`; the count keeps a tick whose states came in parts from
+/// starting on default slots.)
 struct TickStates {
     states: Vec<StateMsg>,
     filled: Vec<bool>,
