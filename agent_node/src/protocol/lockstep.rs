@@ -34,40 +34,6 @@ struct Outstanding {
 /// sender. A look for every sender's answer scans it once per sender.
 type Received = Vec<(AgentId, GuidPrefix, GradientTerms)>;
 
-/// The states of one tick as they come, in scenario order. A tick is started only once every
-/// slot is filled; `have` counts them so that finding the newest complete tick, done on every
-/// sample, does not walk N slots per tick held. (Today every accepted `/world/states` sample
-/// fills a whole tick, `Inbox::states`; the count keeps a tick whose states came in parts from
-/// starting on default slots.)
-struct TickStates {
-    states: Vec<StateMsg>,
-    filled: Vec<bool>,
-    have: usize,
-}
-
-impl TickStates {
-    fn new(n: usize) -> TickStates {
-        TickStates {
-            states: vec![StateMsg::default(); n],
-            filled: vec![false; n],
-            have: 0,
-        }
-    }
-
-    /// Slot `i` gets `st` (a copy sent again replaces the first).
-    fn put(&mut self, i: usize, st: StateMsg) {
-        if !self.filled[i] {
-            self.filled[i] = true;
-            self.have += 1;
-        }
-        self.states[i] = st;
-    }
-
-    fn complete(&self) -> bool {
-        self.have == self.states.len()
-    }
-}
-
 /// Where the tick in progress is.
 enum Phase {
     /// Waiting for the states of the tick.
@@ -92,7 +58,10 @@ pub struct Lockstep {
     phase_start: Instant,
     /// Start of the current phase-timing lap.
     lap: Instant,
-    states: BTreeMap<u64, TickStates>,
+    /// The states of each tick held, in scenario order. A tick's states come whole, in one
+    /// sample: [`Inbox::states`](crate::inbox::Inbox::states) accepts only a sample with one
+    /// state per agent, all of its tick. So every tick held is complete.
+    states: BTreeMap<u64, Vec<StateMsg>>,
     terms: BTreeMap<u64, Received>,
     outstanding: Option<Outstanding>,
     resend: Resend,
@@ -129,20 +98,14 @@ impl Lockstep {
         if !a.inbox.states(&a.ids, &m, writer) {
             return;
         }
-        let n = a.ids.len();
-        for (i, st) in m.states.into_iter().enumerate() {
-            if st.tick >= self.k {
-                let tick = st.tick;
-                self.states
-                    .entry(tick)
-                    .or_insert_with(|| TickStates::new(n))
-                    .put(i, st);
-            } else if st.tick + 1 == self.k {
-                // The world sent the tick I answered last again: it still waits for a u.
-                self.asked_again = Some(st.tick);
-            } else {
-                self.stale += 1;
-            }
+        if m.tick >= self.k {
+            // A copy sent again replaces the first.
+            self.states.insert(m.tick, m.states);
+        } else if m.tick + 1 == self.k {
+            // The world sent the tick I answered last again: it still waits for a u.
+            self.asked_again = Some(m.tick);
+        } else {
+            self.stale += 1;
         }
     }
 
@@ -179,12 +142,8 @@ impl Lockstep {
             a.inbox.counters.stale += self.stale;
         }
         self.stale = 0;
-        let newest_complete = self
-            .states
-            .iter()
-            .rev()
-            .find(|(_, v)| v.complete())
-            .map(|(t, _)| *t);
+        // Every tick held is complete (`states`).
+        let newest_complete = self.states.keys().next_back().copied();
         loop {
             let progressed = match &self.phase {
                 Phase::States => match newest_complete.filter(|t| *t >= self.k) {
@@ -250,8 +209,7 @@ impl Lockstep {
         self.states.retain(|&t, _| t >= k);
         self.terms.retain(|&t, _| t >= k);
         a.phases.lap(0, &mut self.lap);
-        // Complete: `advance` starts only a tick whose every slot is filled.
-        let st = &self.states[&k].states;
+        let st = &self.states[&k];
         if !a.may_answer(&st[a.idx], self.timeouts.tick, now)? {
             self.k += 1;
             self.phase_start = now;
@@ -309,8 +267,7 @@ impl Lockstep {
         } else {
             self.timeouts.tick
         };
-        // The states of tick k, complete since it started.
-        let st = &self.states[&k].states;
+        let st = &self.states[&k];
         let got = self.terms.get(&k);
         // This runs for every sample that comes while the tick waits: look before collecting.
         if now.saturating_duration_since(self.phase_start) <= limit
@@ -424,20 +381,28 @@ mod tests {
     }
 
     #[test]
-    fn a_tick_is_complete_once_every_slot_is_filled_however_often_one_comes() {
-        let mut t = TickStates::new(3);
-        t.put(0, StateMsg::default());
-        t.put(0, StateMsg::default()); // sent again: still one slot
-        t.put(2, StateMsg::default());
-        assert!(!t.complete(), "slot 1 is empty");
-        let again = StateMsg {
-            tick: 7,
-            ..Default::default()
-        };
-        t.put(1, StateMsg::default());
-        t.put(1, again);
-        assert!(t.complete());
-        assert_eq!(t.states[1].tick, 7, "a copy sent again replaces the first");
+    fn a_states_sample_sent_again_replaces_the_first_and_one_of_mixed_ticks_is_refused() {
+        let (mut a, t0, mut p, mut out) = start();
+        let mut mixed = states(0);
+        mixed.states[2].tick = 1;
+        p.on_states(&mut a, mixed, WORLD);
+        p.advance(&mut a, ms(t0, 1), &mut out).unwrap();
+        assert!(out.is_empty(), "a tick never starts on part of its states");
+        assert_eq!(a.inbox.counters.unknown_id, 1);
+        p.on_states(&mut a, states(0), WORLD);
+        let mut again = states(0);
+        again.states[1].controller = OTHER;
+        p.on_states(&mut a, again, WORLD);
+        assert_eq!(p.states.len(), 1, "sent again: still one tick");
+        assert_eq!(
+            p.states[&0][1].controller, OTHER,
+            "a copy sent again replaces the first"
+        );
+        p.advance(&mut a, ms(t0, 2), &mut out).unwrap();
+        assert!(
+            matches!(&out[..], [Action::Terms { tick: 0, .. }]),
+            "{out:?}"
+        );
     }
 
     #[test]
